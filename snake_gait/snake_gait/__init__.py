@@ -1,0 +1,1 @@
+"""Serpenoid gait generation for the snake robot."""

@@ -1,0 +1,100 @@
+"""Hirose's serpenoid joint reference (the paper's Eq. 1-2), ROS-free.
+
+    phi_i(t) = 2*alpha*sin(omega*t + (i-1)*beta) + gamma,   i = 1 .. n-1
+
+Joint 1 is at the tail (indices start at 1 as in the paper; arrays here start
+at 0, so array index k is joint k+1). With beta > 0 and omega > 0 joint i+1
+reaches a given phase beta/omega seconds before joint i: the body wave travels
+from the head towards the tail, and on anisotropic ground (C_N > C_T) that
+pushes the snake towards its head (+x of the body, REP-103 forward).
+Units: alpha, beta, gamma in rad; omega in rad/s; t in s.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class SerpenoidParams:
+    """The shape and speed of a serpenoid gait.
+
+    alpha: rad, half the joint amplitude (joints swing +/- 2*alpha).
+    beta: rad, phase lag between adjacent joints.
+    gamma: rad, constant joint offset (turning; 0 = straight).
+    omega: rad/s, temporal frequency of the wave.
+    """
+    alpha: float
+    beta: float
+    gamma: float = 0.0
+    omega: float = 0.0
+
+    def __post_init__(self):
+        for name in ('alpha', 'beta', 'gamma', 'omega'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f'{name} must be a finite number, got {value!r}')
+        if self.alpha < 0:
+            raise ValueError(f'alpha must be >= 0, got {self.alpha}')
+
+    @classmethod
+    def from_abc(cls, a: float, b: float, c: float, n_links: int, omega: float = 0.0):
+        """The paper's Eq. 2: alpha = a*|sin(beta/2)|, beta = b/n, gamma = -c/n."""
+        if n_links < 2:
+            raise ValueError(f'n_links must be >= 2, got {n_links}')
+        beta = b / n_links
+        return cls(alpha=a * abs(math.sin(beta / 2.0)), beta=beta, gamma=-c / n_links,
+                   omega=omega)
+
+    @property
+    def joint_amplitude(self) -> float:
+        """rad, the peak of |phi_i - gamma|: 2*alpha."""
+        return 2.0 * self.alpha
+
+    @property
+    def period(self) -> float:
+        """s, one gait cycle 2*pi/|omega| (inf when omega = 0)."""
+        return math.inf if self.omega == 0 else 2.0 * math.pi / abs(self.omega)
+
+    def peak_joint_velocity(self) -> float:
+        """rad/s, max |dphi_i/dt| = 2*alpha*|omega|."""
+        return 2.0 * self.alpha * abs(self.omega)
+
+
+# The paper's efficient gait (Section 3, n = 8, C_T/C_N = 0.1). The text does not
+# say whether 0.7 rad is alpha inside 2*alpha*sin or the joint amplitude; we take
+# it literally as alpha in Eq. 1 (joint amplitude 1.4 rad). See docs/paper-errata.md.
+PAPER_EFFICIENT_GAIT = SerpenoidParams(alpha=0.7, beta=0.8, gamma=0.0, omega=3.0)
+# The paper's Fig. 3 circular gait: gamma given as 1.2 degrees.
+PAPER_FIG3_GAIT = SerpenoidParams(alpha=0.5, beta=1.1, gamma=math.radians(1.2), omega=2.5)
+
+
+def joint_phase_offsets(n_joints: int, beta: float) -> np.ndarray:
+    """rad, (i-1)*beta for joints i = 1..n_joints, shape (n_joints,)."""
+    return np.arange(n_joints) * beta
+
+
+def serpenoid(t, params: SerpenoidParams, n_joints: int):
+    """Joint angles, velocities and accelerations of a fixed serpenoid at time t.
+
+    t: s, scalar or array of shape (T,). Returns (q, dq, ddq) in rad, rad/s,
+    rad/s^2, each of shape (n_joints,) for scalar t or (T, n_joints).
+    """
+    t = np.asarray(t, dtype=float)
+    phase = params.omega * t[..., None] + joint_phase_offsets(n_joints, params.beta)
+    return serpenoid_at_phase(phase, params.alpha, params.gamma, params.omega)
+
+
+def serpenoid_at_phase(phase, alpha, gamma, omega, alpha_rate=0.0, gamma_rate=0.0):
+    """(q, dq, ddq) from each joint's phase (rad) and the current shape.
+
+    alpha_rate, gamma_rate (rad/s) are the slew rates of alpha and gamma while a
+    parameter change is in progress; they add their first-order terms to dq.
+    """
+    s, c = np.sin(phase), np.cos(phase)
+    q = 2.0 * alpha * s + gamma
+    dq = 2.0 * alpha * omega * c + 2.0 * alpha_rate * s + gamma_rate
+    ddq = -2.0 * alpha * omega * omega * s + 4.0 * alpha_rate * omega * c
+    return q, dq, ddq

@@ -1,0 +1,35 @@
+"""Velocity command (forward speed, turn rate) -> serpenoid omega and gamma.
+
+A placeholder linear calibration until the energy study's gait map replaces it:
+    speed = speed_per_omega * omega                   (m/s; speed ~ omega, paper Fig. 4)
+    yaw_rate = yaw_rate_per_gamma * omega * gamma     (rad/s)
+The constants live in the description YAML (``gait:``). Negative speed reverses
+the wave (omega < 0). ROS-free.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearSteering:
+    speed_per_omega: float     # m/s per rad/s
+    yaw_rate_per_gamma: float  # (rad/s) per (rad/s * rad)
+    max_omega: float           # rad/s
+    max_gamma: float           # rad
+
+    def command(self, speed: float, yaw_rate: float) -> tuple[float, float, bool]:
+        """(omega rad/s, gamma rad, saturated) for a forward speed (m/s) and yaw rate (rad/s)."""
+        if not (math.isfinite(speed) and math.isfinite(yaw_rate)):
+            raise ValueError(f'non-finite velocity command: speed={speed}, yaw_rate={yaw_rate}')
+        omega = speed / self.speed_per_omega
+        saturated = abs(omega) > self.max_omega
+        omega = max(-self.max_omega, min(self.max_omega, omega))
+        if omega == 0.0:
+            return 0.0, 0.0, saturated or yaw_rate != 0.0
+        gamma = yaw_rate / (self.yaw_rate_per_gamma * omega)
+        if abs(gamma) > self.max_gamma:
+            saturated = True
+            gamma = math.copysign(self.max_gamma, gamma)
+        return omega, gamma, saturated

@@ -1,0 +1,1 @@
+"""CAN bridge to the nine servo modules."""
