@@ -15,5 +15,8 @@ setup(
     install_requires=['setuptools'],
     zip_safe=False,
     license='Apache-2.0',
-    entry_points={'console_scripts': ['gait_node = snake_gait.gait_node:main']},
+    entry_points={'console_scripts': [
+        'gait_node = snake_gait.gait_node:main',
+        'energy_monitor = snake_gait.energy_monitor_node:main',
+    ]},
 )

@@ -17,5 +17,9 @@ setup(
     license='Apache-2.0',
     entry_points={'console_scripts': [
         'simulate = snake_sim.simulate:main',
+        'sim_node = snake_sim.sim_node:main',
+        'record = snake_sim.record:main',
+        'report = snake_sim.report:main',
+        'study = snake_sim.study:main',
     ]},
 )

@@ -50,7 +50,7 @@ def generate_urdf(desc: SnakeDescription) -> str:
                       effort=_fmt(desc.limits.torque))
     ET.indent(robot)
     header = ('<?xml version="1.0"?>\n'
-              '<!-- Generated from snake_description/config/snake.yaml by\n'
+              '<!-- Generated from snake_description/snake_description/config/snake.yaml by\n'
               '     python -m snake_description.urdf; do not edit by hand. -->\n')
     return header + ET.tostring(robot, encoding='unicode') + '\n'
 

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Generated from snake_description/config/snake.yaml by
+<!-- Generated from snake_description/snake_description/config/snake.yaml by
      python -m snake_description.urdf; do not edit by hand. -->
 <robot name="snake9">
   <link name="base_link" />

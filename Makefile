@@ -1,0 +1,53 @@
+# Entry points for users and CI.  Every target does its own set-up, so a fresh
+# Debian machine with Python 3.11 needs only `make demo` or `make test`.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+REQ_STAMP := $(VENV)/.requirements-installed
+IN_ENV := tools/in_env
+DEMO_ARGS ?=
+PYTEST_ARGS ?=
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.PHONY: setup build demo test test-fast test-vcan lint bench clean
+
+setup: $(REQ_STAMP) build
+
+$(REQ_STAMP): requirements.txt
+	tools/bootstrap_venv.sh $(PYTHON) $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt \
+		> $(VENV)/pip-install.log 2>&1 || { grep -v 'is ignored: it is neither' $(VENV)/pip-install.log; exit 1; }
+	$(VENV)/bin/python -c 'import rclpy, numpy, scipy, can, cantools, rosbags' 
+	@touch $@
+
+# --symlink-install: code edits are live without a rebuild; rebuild only when
+# entry points or data files change.  colcon is cheap here (~4 s).
+build: $(REQ_STAMP)
+	cd ros2_ws && flock /tmp/snake-colcon-build.lock ../$(IN_ENV) colcon build --symlink-install --event-handlers console_cohesion- summary- >/dev/null
+	@echo "colcon build: ros2_ws/install ready"
+
+demo: setup
+	$(IN_ENV) ros2_ws/install/snake_bringup/lib/snake_bringup/start demo $(DEMO_ARGS)
+
+# Everything: linters, package tests, whole-stack tests, then the vcan set in a
+# VM when this machine can run one (it says so clearly when it skips).
+# pytest exits 5 when nothing was collected: not a failure for a partial checkout.
+test: setup
+	$(IN_ENV) python -m pytest $(PYTEST_ARGS) || [ $$? -eq 5 ]
+	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=1
+
+test-fast: setup
+	$(IN_ENV) python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+test-vcan: setup
+	VCAN_OPTIONAL=$(VCAN_OPTIONAL) $(IN_ENV) tests/vcan/run_vcan_tests.sh
+
+lint: setup
+	$(IN_ENV) ruff check .
+
+bench: setup
+	$(IN_ENV) python benchmarks/run_all.py
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log .pytest_cache

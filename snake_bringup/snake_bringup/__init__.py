@@ -1,0 +1,1 @@
+"""Bring-up of the snake stack: the node lists, the pip-only starter and launch files."""

@@ -1,0 +1,72 @@
+"""The one module of snake_gait that knows ROS message types.
+
+Converts core objects (NumPy arrays, dataclasses) to and from messages; the
+nodes call only these functions, so message layout lives in one place.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from .core.ramps import GaitSample
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    nanoseconds = int(round(seconds * 1e9))
+    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def duration_to_seconds(duration: Duration) -> float:
+    return duration.sec + duration.nanosec * 1e-9
+
+
+def sample_to_trajectory(sample: GaitSample, joint_names, stamp) -> JointTrajectory:
+    """A GaitSample (rad, rad/s, rad/s^2 over ``sample.times`` s) as a JointTrajectory.
+
+    ``stamp`` (builtin_interfaces/Time) is the time the first point refers to;
+    ``time_from_start`` of each point is measured from it.
+    """
+    msg = JointTrajectory()
+    msg.header.stamp = stamp
+    msg.joint_names = list(joint_names)
+    for k, t in enumerate(sample.times):
+        msg.points.append(JointTrajectoryPoint(
+            positions=sample.q[k].tolist(), velocities=sample.dq[k].tolist(),
+            accelerations=sample.ddq[k].tolist(), time_from_start=seconds_to_duration(float(t))))
+    return msg
+
+
+def trajectory_to_arrays(msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(times s from the header stamp, positions rad (T, n), velocities rad/s (T, n))."""
+    times = np.array([duration_to_seconds(p.time_from_start) for p in msg.points])
+    positions = np.array([list(p.positions) for p in msg.points], dtype=float)
+    velocities = np.array([list(p.velocities) or [math.nan] * len(p.positions)
+                           for p in msg.points], dtype=float)
+    return times, positions, velocities
+
+
+def twist_to_command(msg) -> tuple[float, float]:
+    """geometry_msgs/Twist -> (forward speed m/s along +x, yaw rate rad/s CCW)."""
+    return float(msg.linear.x), float(msg.angular.z)
+
+
+def status_to_diagnostics(name: str, hardware_id: str, level: bytes, message: str,
+                          values: dict, stamp) -> DiagnosticArray:
+    """One DiagnosticStatus (level: DiagnosticStatus.OK/WARN/ERROR) in an array."""
+    status = DiagnosticStatus(level=level, name=name, message=message,
+                              hardware_id=hardware_id)
+    status.values = [KeyValue(key=str(k), value=_format_value(v)) for k, v in values.items()]
+    array = DiagnosticArray()
+    array.header.stamp = stamp
+    array.status = [status]
+    return array
+
+
+def _format_value(value) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)

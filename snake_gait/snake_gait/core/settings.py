@@ -1,0 +1,92 @@
+"""Validated settings of the gait node, independent of ROS.
+
+The node hands the whole candidate parameter set here on every change; a
+``ValueError`` carries the reason the node returns to the caller, so the rules
+live in one tested place instead of in callbacks.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from .serpenoid import SerpenoidParams
+
+SHAPE_MODES = ('alpha_beta_gamma', 'abc')
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitSettings:
+    """What the gait node's parameters mean (SI units).
+
+    shape_mode: 'alpha_beta_gamma' uses alpha, beta, gamma directly; 'abc'
+        derives them from a, b, c by the paper's Eq. 2 with n = number of links.
+    alpha, beta, gamma: rad; omega: rad/s (negative reverses the wave).
+    a: rad, b: rad, c: rad (Eq. 2 totals over the body).
+    rate_hz: trajectory messages per second; horizon_s: time the points of one
+        message cover; horizon_points: points per message (>= 2).
+    ramp_time_s: start/stop envelope; amplitude_rate: rad/s slew of alpha,
+        beta, gamma; omega_rate: rad/s^2 slew of omega.
+    cmd_vel_timeout_s: a /cmd_vel older than this stops the wave (omega -> 0).
+    """
+    shape_mode: str
+    alpha: float
+    beta: float
+    gamma: float
+    omega: float
+    a: float
+    b: float
+    c: float
+    rate_hz: float
+    horizon_s: float
+    horizon_points: int
+    ramp_time_s: float
+    amplitude_rate: float
+    omega_rate: float
+    cmd_vel_timeout_s: float
+    autostart: bool
+
+    @classmethod
+    def from_mapping(cls, values: dict, *, n_links: int, position_limit: float,
+                     max_omega: float) -> 'GaitSettings':
+        """Build and check; raise ValueError naming the offending parameter."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        missing = fields - set(values)
+        if missing:
+            raise ValueError(f'missing parameters: {sorted(missing)}')
+        settings = cls(**{k: values[k] for k in fields})
+        settings._check(n_links=n_links, position_limit=position_limit, max_omega=max_omega)
+        return settings
+
+    def _check(self, *, n_links: int, position_limit: float, max_omega: float) -> None:
+        for name in ('alpha', 'beta', 'gamma', 'omega', 'a', 'b', 'c', 'rate_hz', 'horizon_s',
+                     'ramp_time_s', 'amplitude_rate', 'omega_rate', 'cmd_vel_timeout_s'):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f'{name} must be finite, got {value}')
+        if self.shape_mode not in SHAPE_MODES:
+            raise ValueError(f'shape_mode must be one of {SHAPE_MODES}, got {self.shape_mode!r}')
+        _in_range('rate_hz', self.rate_hz, 0.0, 1000.0, low_open=True)
+        _in_range('horizon_s', self.horizon_s, 0.0, 10.0, low_open=True)
+        if not 2 <= self.horizon_points <= 1000:
+            raise ValueError(f'horizon_points must be in [2, 1000], got {self.horizon_points}')
+        for name in ('ramp_time_s', 'amplitude_rate', 'omega_rate', 'cmd_vel_timeout_s'):
+            _in_range(name, getattr(self, name), 0.0, math.inf, low_open=True)
+        _in_range('omega', self.omega, -max_omega, max_omega)
+        shape = self.serpenoid(n_links)
+        # The joints swing to |gamma| + 2*alpha; more than the limit would be
+        # clamped flat on every cycle, which is never what a user means.
+        _in_range('2*alpha + |gamma|', 2 * shape.alpha + abs(shape.gamma), 0.0, position_limit)
+        _in_range('beta', shape.beta, -math.pi, math.pi)
+
+    def serpenoid(self, n_links: int) -> SerpenoidParams:
+        """The serpenoid parameters these settings select."""
+        if self.shape_mode == 'abc':
+            return SerpenoidParams.from_abc(self.a, self.b, self.c, n_links, self.omega)
+        return SerpenoidParams(alpha=self.alpha, beta=self.beta, gamma=self.gamma,
+                               omega=self.omega)
+
+
+def _in_range(name: str, value: float, low: float, high: float, low_open: bool = False) -> None:
+    if value < low or value > high or (low_open and value == low):
+        bracket = '(' if low_open else '['
+        raise ValueError(f'{name} = {value:g} is outside {bracket}{low:g}, {high:g}]')

@@ -1,0 +1,236 @@
+"""``ros2 run snake_gait gait_node``: serpenoid joint trajectories for the snake.
+
+Publishes ``trajectory_msgs/JointTrajectory`` on
+``/joint_trajectory_controller/joint_trajectory`` at ``rate_hz``, each message
+holding ``horizon_points`` points over ``horizon_s`` seconds from its stamp.
+Parameters are checked by :class:`snake_gait.core.settings.GaitSettings`;
+the gait itself is :class:`snake_gait.core.GaitGenerator`. This node only
+translates parameters, services and messages.
+
+Services: ``~/enable`` (std_srvs/SetBool) starts or stops with ramps.
+Subscribes ``/cmd_vel`` (geometry_msgs/Twist): linear.x m/s and angular.z
+rad/s choose omega and gamma while fresh; a stale command stops the wave.
+Publishes its state on ``/diagnostics`` at 1 Hz.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+
+from snake_description import interface
+from snake_description.description import load_description
+
+from . import conversions
+from .core import PAPER_EFFICIENT_GAIT, GaitGenerator, LinearSteering, SerpenoidParams
+from .core.settings import GaitSettings
+
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+def _default_parameters(desc) -> dict:
+    gait = PAPER_EFFICIENT_GAIT
+    n = desc.n_links
+    return {
+        'shape_mode': 'alpha_beta_gamma',
+        'alpha': gait.alpha, 'beta': gait.beta, 'gamma': gait.gamma, 'omega': gait.omega,
+        # Eq. 2 equivalents of the default shape, so switching shape_mode to
+        # 'abc' without setting a, b, c keeps the same gait.
+        'a': gait.alpha / abs(math.sin(gait.beta / 2.0)), 'b': gait.beta * n, 'c': -gait.gamma * n,
+        'rate_hz': 50.0, 'horizon_s': 0.2, 'horizon_points': 11,
+        'ramp_time_s': desc.gait.ramp_time, 'amplitude_rate': desc.gait.amplitude_rate,
+        'omega_rate': 2.0, 'cmd_vel_timeout_s': 0.5, 'autostart': True,
+    }
+
+
+_DESCRIPTIONS = {
+    'shape_mode': 'alpha_beta_gamma (use alpha, beta, gamma) or abc (Eq. 2 from a, b, c)',
+    'alpha': 'rad, half the joint amplitude: joints swing +/- 2*alpha (Eq. 1)',
+    'beta': 'rad, phase lag between adjacent joints (Eq. 1)',
+    'gamma': 'rad, joint offset; nonzero turns on a circle (Eq. 1)',
+    'omega': 'rad/s, wave frequency; > 0 with beta > 0 crawls toward the head',
+    'a': 'rad, Eq. 2 amplitude total (shape_mode abc)',
+    'b': 'rad, Eq. 2 phase total over the body (shape_mode abc)',
+    'c': 'rad, Eq. 2 offset total (shape_mode abc)',
+    'rate_hz': 'Hz, trajectory messages per second',
+    'horizon_s': 's, time covered by the points of one message',
+    'horizon_points': 'points per trajectory message',
+    'ramp_time_s': 's, start-from-straight and stop-to-straight envelope',
+    'amplitude_rate': 'rad/s, slew limit of alpha, beta and gamma',
+    'omega_rate': 'rad/s^2, slew limit of omega',
+    'cmd_vel_timeout_s': 's, a /cmd_vel older than this stops the wave',
+    'autostart': 'start the gait (with its ramp) when the node starts',
+}
+
+
+class GaitNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__('gait_node', **kwargs)
+        self._desc = load_description()
+        self._joint_names = list(self._desc.joint_names)
+        defaults = _default_parameters(self._desc)
+        for name, value in defaults.items():
+            self.declare_parameter(name, value,
+                                   ParameterDescriptor(description=_DESCRIPTIONS[name]))
+        self._check_args = dict(n_links=self._desc.n_links,
+                                position_limit=self._desc.limits.position,
+                                max_omega=self._desc.gait.max_omega)
+        self.settings = GaitSettings.from_mapping(self._parameter_values(), **self._check_args)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self.generator = GaitGenerator(
+            self._desc.n_joints, self.settings.serpenoid(self._desc.n_links),
+            position_limit=self._desc.limits.position,
+            amplitude_rate=self.settings.amplitude_rate, omega_rate=self.settings.omega_rate,
+            ramp_time=self.settings.ramp_time_s)
+        self.steering = LinearSteering(
+            speed_per_omega=self._desc.gait.speed_per_omega,
+            yaw_rate_per_gamma=self._desc.gait.yaw_rate_per_gamma,
+            max_omega=self._desc.gait.max_omega,
+            max_gamma=self._desc.limits.position / 2.0)
+        self._cmd_vel_stamp = None      # node-clock time of the last /cmd_vel, s
+        self._cmd_vel_saturated = False
+        self._clamped_messages = 0
+        self._published = 0
+
+        commands = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        self._trajectory_pub = self.create_publisher(
+            JointTrajectory, interface.TRAJECTORY_TOPIC, commands)
+        self._diagnostics_pub = self.create_publisher(
+            DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
+        self.create_subscription(Twist, interface.CMD_VEL_TOPIC, self._on_cmd_vel, commands)
+        self.create_service(SetBool, interface.ENABLE_SERVICE, self._on_enable)
+        self._last_tick = self._now_s()
+        self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_tick)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.generator.enable(self.settings.autostart)
+        self.get_logger().info(
+            f'gait_node: {len(self._joint_names)} joints, alpha={self.settings.alpha:.3f} rad '
+            f'beta={self.settings.beta:.3f} rad gamma={self.settings.gamma:.3f} rad '
+            f'omega={self.settings.omega:.3f} rad/s, {self.settings.rate_hz:g} Hz, '
+            f'{"started" if self.settings.autostart else "waiting for ~/enable"}')
+
+    # -- parameters -------------------------------------------------------
+    def _parameter_values(self, overrides=()) -> dict:
+        values = {name: self.get_parameter(name).value
+                  for name in _default_parameters(self._desc)}
+        values.update({p.name: p.value for p in overrides})
+        return values
+
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        unknown = [p.name for p in parameters if p.name not in _DESCRIPTIONS
+                   and p.name != 'use_sim_time']
+        if unknown:
+            return SetParametersResult(successful=False, reason=f'unknown parameters {unknown}')
+        try:
+            GaitSettings.from_mapping(self._parameter_values(
+                [p for p in parameters if p.name in _DESCRIPTIONS]), **self._check_args)
+        except (ValueError, TypeError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        previous = self.settings
+        self.settings = GaitSettings.from_mapping(self._parameter_values(), **self._check_args)
+        names = {p.name for p in parameters}
+        if names & {'alpha', 'beta', 'gamma', 'omega', 'a', 'b', 'c', 'shape_mode'}:
+            # An explicit gait parameter takes control back from /cmd_vel.
+            self._cmd_vel_stamp = None
+            self.generator.set_target(self.settings.serpenoid(self._desc.n_links))
+        self.generator.amplitude_rate = self.settings.amplitude_rate
+        self.generator.omega_rate = self.settings.omega_rate
+        self.generator.ramp_time = self.settings.ramp_time_s
+        if self.settings.rate_hz != previous.rate_hz:
+            self._timer.cancel()
+            self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_tick)
+        self.get_logger().info(f'parameters changed: {sorted(names)}')
+
+    # -- inputs -----------------------------------------------------------
+    def _on_enable(self, request, response):
+        self.generator.enable(request.data)
+        response.success = True
+        response.message = 'gait starting' if request.data else 'gait stopping'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        speed, yaw_rate = conversions.twist_to_command(msg)
+        try:
+            omega, gamma, saturated = self.steering.command(speed, yaw_rate)
+        except ValueError as error:
+            self.get_logger().warn(f'/cmd_vel ignored: {error}')
+            return
+        if saturated and not self._cmd_vel_saturated:
+            self.get_logger().warn(f'/cmd_vel ({speed:g} m/s, {yaw_rate:g} rad/s) saturated: '
+                                   f'omega={omega:.3f} rad/s gamma={gamma:.3f} rad')
+        self._cmd_vel_saturated = saturated
+        self._cmd_vel_stamp = self._now_s()
+        self.generator.set_target(dataclasses.replace(self.generator.target, omega=omega,
+                                                      gamma=gamma))
+
+    # -- outputs ----------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_tick(self) -> None:
+        now = self._now_s()
+        self.generator.step(max(0.0, now - self._last_tick))
+        self._last_tick = now
+        if (self._cmd_vel_stamp is not None
+                and now - self._cmd_vel_stamp > self.settings.cmd_vel_timeout_s):
+            self.get_logger().warn('/cmd_vel stale: stopping the wave (omega -> 0)')
+            self._cmd_vel_stamp = None
+            self.generator.set_target(dataclasses.replace(self.generator.target, omega=0.0))
+        times = [self.settings.horizon_s * k / (self.settings.horizon_points - 1)
+                 for k in range(self.settings.horizon_points)]
+        sample = self.generator.sample(times)
+        if sample.clamped:
+            self._clamped_messages += 1
+            self.get_logger().warn('joint references clamped to the joint limit',
+                                   throttle_duration_sec=5.0)
+        self._trajectory_pub.publish(conversions.sample_to_trajectory(
+            sample, self._joint_names, self.get_clock().now().to_msg()))
+        self._published += 1
+
+    def _publish_diagnostics(self) -> None:
+        current: SerpenoidParams = self.generator.current
+        level = DiagnosticStatus.WARN if self._clamped_messages else DiagnosticStatus.OK
+        self._diagnostics_pub.publish(conversions.status_to_diagnostics(
+            'snake_gait: gait_node', 'serpenoid', level, self.generator.state.value, {
+                'state': self.generator.state.value, 'envelope': self.generator.envelope,
+                'alpha': current.alpha, 'beta': current.beta, 'gamma': current.gamma,
+                'omega': current.omega, 'phase': self.generator.phase,
+                'cmd_vel_active': self._cmd_vel_stamp is not None,
+                'cmd_vel_saturated': self._cmd_vel_saturated,
+                'clamped_messages': self._clamped_messages,
+                'published_messages': self._published,
+            }, self.get_clock().now().to_msg()))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = GaitNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
