@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: setup build demo test test-fast test-vcan lint bench clean
+.PHONY: setup build demo test test-fast test-vcan lint bench gait-map clean
 
 setup: $(REQ_STAMP) build
 
@@ -48,6 +48,11 @@ lint: setup
 
 bench: setup
 	$(IN_ENV) python benchmarks/run_all.py
+
+# Regenerate snake_gait/snake_gait/config/gait_map.yaml (energy-optimal
+# alpha, beta and speed per omega for each surface; ~12 min on 2 cores).
+gait-map: setup
+	$(IN_ENV) python -m snake_sim.study gait-map --periods 1
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log .pytest_cache

@@ -23,5 +23,9 @@ fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-37}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# One BLAS thread: the arrays here are small (a few links), and threaded
+# OpenBLAS on a shared 2-core machine made batched rollouts ~10x slower.
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 export SNAKE_ROOT="$_snake_root"
 unset _snake_root

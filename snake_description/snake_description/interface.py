@@ -10,8 +10,9 @@ Name                                                       Type / meaning
 =========================================================  ===========================================
 ``/joint_trajectory_controller/joint_trajectory`` (in)     ``trajectory_msgs/JointTrajectory``; joint
                                                            names from the description; sampled at the
-                                                           node's control rate, linear interpolation
-                                                           between points; stale after
+                                                           node's control rate, cubic Hermite between
+                                                           points with velocities, else linear;
+                                                           reliable, depth 100; stale after
                                                            ``command_timeout_s`` -> hold pose.
 ``/joint_states`` (out)                                    ``sensor_msgs/JointState``: position (rad),
                                                            velocity (rad/s), effort = joint torque
@@ -37,3 +38,11 @@ EMERGENCY_STOP_SERVICE = '~/emergency_stop'
 ENABLE_SERVICE = '~/enable'
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
+
+# The energy monitor's figures (std_msgs/Float64 each; power_per_joint is a
+# std_msgs/Float64MultiArray, W, tail to head) under its node name.
+ENERGY_MONITOR_NODE = 'energy_monitor'
+ENERGY_FIGURE_NAMES = ('power_in', 'power_in_peak', 'work_positive', 'work_negative', 'speed',
+                       'heading_rate', 'cost_of_transport', 'tow_efficiency', 'period_s',
+                       'energy_total', 'power_instant', 'power_per_joint')
+ENERGY_TOPICS = tuple(f'/{ENERGY_MONITOR_NODE}/{name}' for name in ENERGY_FIGURE_NAMES)

@@ -10,6 +10,8 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .core.ramps import GaitSample
@@ -70,3 +72,22 @@ def _format_value(value) -> str:
     if isinstance(value, float):
         return f'{value:.6g}'
     return str(value)
+
+
+def joint_state_arrays(msg: JointState, joint_names):
+    """(q rad, dq rad/s, tau N*m) in ``joint_names`` order, or None if any is missing."""
+    index = {name: k for k, name in enumerate(msg.name)}
+    n = len(msg.name)
+    if not all(name in index for name in joint_names) or len(msg.velocity) != n \
+            or len(msg.effort) != n or len(msg.position) != n:
+        return None
+    order = [index[name] for name in joint_names]
+    return ([msg.position[k] for k in order], [msg.velocity[k] for k in order],
+            [msg.effort[k] for k in order])
+
+
+def odometry_planar_pose(msg: Odometry) -> tuple[float, float, float]:
+    """(x m, y m, yaw rad) of an Odometry pose; yaw from the quaternion (z-axis part)."""
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    yaw = math.atan2(2.0 * (o.w * o.z + o.x * o.y), 1.0 - 2.0 * (o.y * o.y + o.z * o.z))
+    return p.x, p.y, yaw

@@ -11,6 +11,11 @@ Services: ``~/enable`` (std_srvs/SetBool) starts or stops with ramps.
 Subscribes ``/cmd_vel`` (geometry_msgs/Twist): linear.x m/s and angular.z
 rad/s choose omega and gamma while fresh; a stale command stops the wave.
 Publishes its state on ``/diagnostics`` at 1 Hz.
+
+``gait_mode:=efficient``: the energy study's gait map
+(:mod:`snake_gait.core.gait_map`) chooses alpha, beta and omega for a target
+speed on ``surface`` (its C_T/C_N): /cmd_vel linear.x while fresh, else the
+``target_speed`` parameter; angular.z still chooses gamma.
 """
 from __future__ import annotations
 
@@ -32,6 +37,7 @@ from snake_description.description import load_description
 
 from . import conversions
 from .core import PAPER_EFFICIENT_GAIT, GaitGenerator, LinearSteering, SerpenoidParams
+from .core.gait_map import GaitMap, GaitMapError
 from .core.settings import GaitSettings
 
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -49,6 +55,7 @@ def _default_parameters(desc) -> dict:
         'rate_hz': 50.0, 'horizon_s': 0.2, 'horizon_points': 11,
         'ramp_time_s': desc.gait.ramp_time, 'amplitude_rate': desc.gait.amplitude_rate,
         'omega_rate': 2.0, 'cmd_vel_timeout_s': 0.5, 'autostart': True,
+        'gait_mode': 'manual', 'target_speed': 0.0, 'surface': desc.default_surface,
     }
 
 
@@ -69,6 +76,9 @@ _DESCRIPTIONS = {
     'omega_rate': 'rad/s^2, slew limit of omega',
     'cmd_vel_timeout_s': 's, a /cmd_vel older than this stops the wave',
     'autostart': 'start the gait (with its ramp) when the node starts',
+    'gait_mode': 'manual (alpha, beta, omega parameters) or efficient (gait map picks them)',
+    'target_speed': 'm/s, efficient mode: forward speed when no fresh /cmd_vel',
+    'surface': 'efficient mode: surface name from the description (its C_T/C_N)',
 }
 
 
@@ -86,6 +96,8 @@ class GaitNode(Node):
                                 position_limit=self._desc.limits.position,
                                 max_omega=self._desc.gait.max_omega)
         self.settings = GaitSettings.from_mapping(self._parameter_values(), **self._check_args)
+        self._gait_map = None
+        self._check_efficient(self.settings)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -104,7 +116,9 @@ class GaitNode(Node):
         self._clamped_messages = 0
         self._published = 0
 
-        commands = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        # Reliable with some depth: a depth-1 writer would overwrite a message
+        # a busy subscriber has not taken yet, and the horizons must join up.
+        commands = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._trajectory_pub = self.create_publisher(
             JointTrajectory, interface.TRAJECTORY_TOPIC, commands)
         self._diagnostics_pub = self.create_publisher(
@@ -115,6 +129,8 @@ class GaitNode(Node):
         self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_tick)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.generator.enable(self.settings.autostart)
+        if self.settings.gait_mode == 'efficient':
+            self._set_efficient_target(self.settings.target_speed, 0.0)
         self.get_logger().info(
             f'gait_node: {len(self._joint_names)} joints, alpha={self.settings.alpha:.3f} rad '
             f'beta={self.settings.beta:.3f} rad gamma={self.settings.gamma:.3f} rad '
@@ -134,8 +150,9 @@ class GaitNode(Node):
         if unknown:
             return SetParametersResult(successful=False, reason=f'unknown parameters {unknown}')
         try:
-            GaitSettings.from_mapping(self._parameter_values(
+            candidate = GaitSettings.from_mapping(self._parameter_values(
                 [p for p in parameters if p.name in _DESCRIPTIONS]), **self._check_args)
+            self._check_efficient(candidate)
         except (ValueError, TypeError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
@@ -148,6 +165,10 @@ class GaitNode(Node):
             # An explicit gait parameter takes control back from /cmd_vel.
             self._cmd_vel_stamp = None
             self.generator.set_target(self.settings.serpenoid(self._desc.n_links))
+        if self.settings.gait_mode == 'efficient' and (
+                names & {'gait_mode', 'target_speed', 'surface'} or previous.gait_mode != 'efficient'):
+            self._cmd_vel_stamp = None
+            self._set_efficient_target(self.settings.target_speed, 0.0)
         self.generator.amplitude_rate = self.settings.amplitude_rate
         self.generator.omega_rate = self.settings.omega_rate
         self.generator.ramp_time = self.settings.ramp_time_s
@@ -164,8 +185,45 @@ class GaitNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    # -- efficient mode ---------------------------------------------------
+    def _check_efficient(self, settings: GaitSettings) -> None:
+        """Raise ValueError unless the surface exists and (in efficient mode) the map loads."""
+        self._desc.surface(settings.surface or None)
+        if settings.gait_mode == 'efficient' and self._gait_map is None:
+            try:
+                self._gait_map = GaitMap.load()
+            except GaitMapError as error:
+                raise ValueError(str(error)) from None
+
+    def _set_efficient_target(self, speed: float, yaw_rate: float) -> bool:
+        """Target gait from the map for speed (m/s) and yaw rate (rad/s); True if saturated."""
+        ratio = self._desc.surface(self.settings.surface or None).ratio
+        limit = self._desc.limits.position
+        found = self._gait_map.lookup(ratio, speed, position_limit=limit,
+                                      max_omega=self._desc.gait.max_omega)
+        omega, gamma = found.gait.omega, 0.0
+        if omega and yaw_rate:
+            gamma = yaw_rate / (self._desc.gait.yaw_rate_per_gamma * omega)
+            gamma = max(-limit / 2.0, min(limit / 2.0, gamma))
+            found = self._gait_map.lookup(ratio, speed, position_limit=limit, gamma=gamma,
+                                          max_omega=self._desc.gait.max_omega)
+        self.generator.set_target(dataclasses.replace(found.gait, gamma=gamma))
+        if found.ratio_clamped:
+            self.get_logger().warn(f'C_T/C_N = {ratio:g} is outside the gait map, clamped',
+                                   throttle_duration_sec=10.0)
+        return found.saturated
+
     def _on_cmd_vel(self, msg: Twist) -> None:
         speed, yaw_rate = conversions.twist_to_command(msg)
+        if self.settings.gait_mode == 'efficient':
+            try:
+                saturated = self._set_efficient_target(speed, yaw_rate)
+            except ValueError as error:
+                self.get_logger().warn(f'/cmd_vel ignored: {error}')
+                return
+            self._cmd_vel_saturated = saturated
+            self._cmd_vel_stamp = self._now_s()
+            return
         try:
             omega, gamma, saturated = self.steering.command(speed, yaw_rate)
         except ValueError as error:
@@ -184,14 +242,23 @@ class GaitNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_tick(self) -> None:
-        now = self._now_s()
+        # One clock reading serves both the step and the stamp: the points are
+        # the generator's state at exactly the stamped instant, so consecutive
+        # messages join up even when the timer fires late.
+        now_time = self.get_clock().now()
+        now = now_time.nanoseconds * 1e-9
         self.generator.step(max(0.0, now - self._last_tick))
         self._last_tick = now
         if (self._cmd_vel_stamp is not None
                 and now - self._cmd_vel_stamp > self.settings.cmd_vel_timeout_s):
-            self.get_logger().warn('/cmd_vel stale: stopping the wave (omega -> 0)')
             self._cmd_vel_stamp = None
-            self.generator.set_target(dataclasses.replace(self.generator.target, omega=0.0))
+            if self.settings.gait_mode == 'efficient':
+                self.get_logger().warn('/cmd_vel stale: back to target_speed '
+                                       f'{self.settings.target_speed:g} m/s')
+                self._set_efficient_target(self.settings.target_speed, 0.0)
+            else:
+                self.get_logger().warn('/cmd_vel stale: stopping the wave (omega -> 0)')
+                self.generator.set_target(dataclasses.replace(self.generator.target, omega=0.0))
         times = [self.settings.horizon_s * k / (self.settings.horizon_points - 1)
                  for k in range(self.settings.horizon_points)]
         sample = self.generator.sample(times)
@@ -200,7 +267,7 @@ class GaitNode(Node):
             self.get_logger().warn('joint references clamped to the joint limit',
                                    throttle_duration_sec=5.0)
         self._trajectory_pub.publish(conversions.sample_to_trajectory(
-            sample, self._joint_names, self.get_clock().now().to_msg()))
+            sample, self._joint_names, now_time.to_msg()))
         self._published += 1
 
     def _publish_diagnostics(self) -> None:
@@ -214,6 +281,7 @@ class GaitNode(Node):
                 'cmd_vel_active': self._cmd_vel_stamp is not None,
                 'cmd_vel_saturated': self._cmd_vel_saturated,
                 'clamped_messages': self._clamped_messages,
+                'gait_mode': self.settings.gait_mode,
                 'published_messages': self._published,
             }, self.get_clock().now().to_msg()))
 

@@ -12,6 +12,7 @@ import math
 from .serpenoid import SerpenoidParams
 
 SHAPE_MODES = ('alpha_beta_gamma', 'abc')
+GAIT_MODES = ('manual', 'efficient')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +28,11 @@ class GaitSettings:
     ramp_time_s: start/stop envelope; amplitude_rate: rad/s slew of alpha,
         beta, gamma; omega_rate: rad/s^2 slew of omega.
     cmd_vel_timeout_s: a /cmd_vel older than this stops the wave (omega -> 0).
+    gait_mode: 'manual' (the parameters above choose the gait) or 'efficient'
+        (the energy study's gait map chooses alpha, beta, omega for the target
+        speed on ``surface``: /cmd_vel linear.x while fresh, else target_speed).
+    target_speed: m/s, forward speed in efficient mode without a fresh /cmd_vel.
+    surface: a surface name of the description ('' = its default).
     """
     shape_mode: str
     alpha: float
@@ -44,18 +50,25 @@ class GaitSettings:
     omega_rate: float
     cmd_vel_timeout_s: float
     autostart: bool
+    gait_mode: str = 'manual'
+    target_speed: float = 0.0
+    surface: str = ''
 
     @classmethod
     def from_mapping(cls, values: dict, *, n_links: int, position_limit: float,
                      max_omega: float) -> 'GaitSettings':
         """Build and check; raise ValueError naming the offending parameter."""
-        fields = {f.name for f in dataclasses.fields(cls)}
-        missing = fields - set(values)
+        fields = {f.name for f in dataclasses.fields(cls)} & (set(values) | cls._required())
+        missing = cls._required() - set(values)
         if missing:
             raise ValueError(f'missing parameters: {sorted(missing)}')
         settings = cls(**{k: values[k] for k in fields})
         settings._check(n_links=n_links, position_limit=position_limit, max_omega=max_omega)
         return settings
+
+    @classmethod
+    def _required(cls) -> set:
+        return {f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING}
 
     def _check(self, *, n_links: int, position_limit: float, max_omega: float) -> None:
         for name in ('alpha', 'beta', 'gamma', 'omega', 'a', 'b', 'c', 'rate_hz', 'horizon_s',
@@ -63,6 +76,10 @@ class GaitSettings:
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise ValueError(f'{name} must be finite, got {value}')
+        if self.gait_mode not in GAIT_MODES:
+            raise ValueError(f'gait_mode must be one of {GAIT_MODES}, got {self.gait_mode!r}')
+        if not math.isfinite(self.target_speed):
+            raise ValueError(f'target_speed must be finite, got {self.target_speed}')
         if self.shape_mode not in SHAPE_MODES:
             raise ValueError(f'shape_mode must be one of {SHAPE_MODES}, got {self.shape_mode!r}')
         _in_range('rate_hz', self.rate_hz, 0.0, 1000.0, low_open=True)

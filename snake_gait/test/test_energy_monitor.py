@@ -1,0 +1,145 @@
+"""The energy figures and the energy_monitor node against the dynamics core's own accounting.
+
+The dynamics core (snake_sim's SnakeStepper, servo mode, 1 kHz) crawls the
+paper's efficient gait from rest; its per-step ``power_in`` is the exact
+reference. The monitor sees only what a robot publishes: joint states (and
+odometry) at 100 Hz. Tolerances: 1e-4 relative for the 100 Hz trapezoid mean
+against the 1 kHz per-step mean (the summed serpenoid power is smooth: peak
+within 10 % of the mean); 1 % against the energy balance P_L + dK_E/T, which
+the fixed-step integrator closes to ~0.2 %.
+"""
+import time
+
+import numpy as np
+import pytest
+
+from snake_description import interface
+from snake_description.description import load_description
+from snake_gait.core import PAPER_EFFICIENT_GAIT, serpenoid
+from snake_gait.core.energy import detect_period, energy_figures
+
+sim_core = pytest.importorskip('snake_sim.core')
+
+ROBOT = load_description()
+GAIT = PAPER_EFFICIENT_GAIT
+PERIOD = GAIT.period
+DT = 1e-3
+PUBLISH_EVERY = 10   # 100 Hz of joint states, as sim_node publishes
+
+
+@pytest.fixture(scope='module')
+def crawl():
+    """Four periods from rest: exact per-step figures and the 100 Hz states."""
+    stepper = sim_core.SnakeStepper(ROBOT, ROBOT.surface(), dt=DT)
+    steps = int(round(4 * PERIOD / DT)) + 2 * PUBLISH_EVERY
+    q_ref, dq_ref, _ = serpenoid(np.arange(steps) * DT, GAIT, ROBOT.n_joints)
+    exact = np.empty((steps, 4))          # t, P_in, P_L, K_E after each step
+    published = []
+    for k in range(steps):
+        stepper.step(q_ref[k], dq_ref[k])
+        state = stepper.state
+        exact[k] = (state.t, state.power_in, state.power_loss, state.kinetic_energy)
+        if (k + 1) % PUBLISH_EVERY == 0:
+            published.append(state)
+    return exact, published
+
+
+def arrays(states):
+    t = np.array([s.t for s in states])
+    return (t, np.array([s.joint_positions for s in states]),
+            np.array([s.joint_velocities for s in states]),
+            np.array([s.joint_efforts for s in states]),
+            np.array([s.com_position for s in states]), np.array([s.heading for s in states]))
+
+
+def exact_means(exact, start, end):
+    """Per-step means of P_in and P_L, and dK_E/T, over steps ending in (start, end]."""
+    inside = (exact[:, 0] > start + 1e-9) & (exact[:, 0] <= end + 1e-9)
+    first, last = np.flatnonzero(inside)[[0, -1]]
+    d_kinetic = exact[last, 3] - exact[first - 1, 3]
+    return exact[inside, 1].mean(), exact[inside, 2].mean(), d_kinetic / (end - start)
+
+
+@pytest.mark.slow
+def test_figures_from_joint_states_match_the_dynamics_core(crawl):
+    exact, states = crawl
+    t, _, dq, tau, com, heading = arrays(states)
+    fig = energy_figures(t, dq, tau, period_s=PERIOD, com_t=t, com_xy=com, com_heading=heading,
+                         total_mass=ROBOT.total_mass, c_t=ROBOT.surface().c_t)
+    assert fig.periods_averaged == 2 and fig.window_start_s == pytest.approx(t[0] + 2 * PERIOD)
+    power_in, power_loss, d_kinetic = exact_means(exact, fig.window_start_s, fig.window_end_s)
+    assert fig.power_in == pytest.approx(power_in, rel=1e-4)
+    assert fig.power_in == pytest.approx(power_loss + d_kinetic, rel=1e-2)
+    assert fig.work_positive + fig.work_negative == pytest.approx(power_in * fig.duration_s,
+                                                                  rel=1e-4)
+    displacement = np.hypot(*(com[-1] - com[np.searchsorted(t, 2 * PERIOD - 1e-9)]))
+    assert fig.speed == pytest.approx(displacement / (t[-1] - 2 * PERIOD), rel=2e-2)
+    assert fig.speed > 0.05   # it crawls
+    assert abs(fig.heading_rate) < 1e-3   # straight: gamma = 0
+
+
+@pytest.mark.slow
+def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from snake_sim import conversions
+
+    exact, states = crawl
+    steady = [s for s in states if s.t >= 2 * PERIOD - 1e-9]   # past the start-up transient
+    monitor = launch_node('snake_gait', 'energy_monitor', params={'window_s': 100.0})
+    monitor.wait_for_output('energy_monitor: window', timeout=30)
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+    power_in_msgs = ros_node.collect(Float64, '/energy_monitor/power_in')
+    joint_pub = ros_node.create_publisher(JointState, interface.JOINT_STATES_TOPIC, 100)
+    odom_pub = ros_node.create_publisher(Odometry, interface.ODOM_TOPIC, 100)
+    assert ros_node.wait_for_match(joint_pub, 20) and ros_node.wait_for_match(odom_pub, 20)
+
+    clock = conversions.SimClock(1_700_000_000 * 10**9)
+
+    def send(state):
+        stamp = clock.stamp(state.t)
+        joint_pub.publish(conversions.joint_state(state, ROBOT.joint_names, stamp))
+        odom_pub.publish(conversions.odometry(state, stamp))
+
+    def monitor_values():
+        for msg in reversed(diagnostics):
+            for status in msg.status:
+                if status.name == 'snake_gait: energy_monitor':
+                    return {kv.key: kv.value for kv in status.values}
+        return {}
+
+    # Best effort drops what is sent before both ends have matched: repeat the
+    # first sample (the monitor ignores a repeated stamp) until it is counted.
+    warm_up = ros_node.create_timer(0.05, lambda: send(steady[0]))
+    assert ros_node.spin_until(lambda: monitor_values().get('samples') == '1', 15)
+    ros_node.destroy_timer(warm_up)
+    next_send = time.monotonic()
+    for state in steady[1:]:                  # 500 Hz: five times real time
+        send(state)
+        next_send += 0.002
+        ros_node.spin_until(lambda due=next_send: time.monotonic() >= due, 1.0)
+
+    assert ros_node.spin_until(lambda: monitor_values().get('samples') == str(len(steady)), 15), \
+        f'monitor saw {monitor_values().get("samples")} of {len(steady)} joint states'
+    seen = len(power_in_msgs)
+    assert ros_node.spin_until(lambda: len(power_in_msgs) > seen, 5)
+    values = monitor_values()
+    assert values['restarts'] == '0'
+
+    t, q, dq, tau, com, heading = arrays(steady)
+    period = detect_period(t, q)
+    assert period == pytest.approx(PERIOD, rel=2e-3)
+    offline = energy_figures(t, dq, tau, period_s=period, skip_periods=0, com_t=t, com_xy=com,
+                             com_heading=heading, total_mass=ROBOT.total_mass,
+                             c_t=ROBOT.surface().c_t)
+    assert power_in_msgs[-1].data == pytest.approx(offline.power_in, rel=1e-9)
+    for key in ('period_s', 'speed', 'cost_of_transport', 'tow_efficiency', 'work_positive'):
+        assert float(values[key]) == pytest.approx(getattr(offline, key), rel=1e-5), key
+    assert int(values['periods_averaged']) == offline.periods_averaged == 2
+    power_in, _, _ = exact_means(exact, offline.window_start_s, offline.window_end_s)
+    assert power_in_msgs[-1].data == pytest.approx(power_in, rel=1e-3)
+    assert float(values['energy_total']) == pytest.approx(
+        np.trapezoid((dq * tau).sum(axis=1), t), rel=1e-5)

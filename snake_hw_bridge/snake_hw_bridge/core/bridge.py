@@ -1,0 +1,555 @@
+"""The bridge between joint trajectories and the modules' CAN frames (ROS-free).
+
+One :meth:`BridgeCore.step` per control cycle: read what the modules sent
+(queued by the Notifier thread), run the watchdogs, send the setpoints and the
+SYNC that makes all modules apply them at once. Services and trajectories
+arrive between steps on the same thread. The node only translates messages.
+
+States::
+
+    DISABLED --enable / trajectory (auto_enable)--> ENABLED
+    ENABLED  --no trajectory for command_timeout_s--> HOLDING (last setpoint, zero velocity)
+    HOLDING  --trajectory--> ENABLED;  --no trajectory for disable_timeout_s--> DISABLED
+    any      --emergency_stop / ESTOP frame seen--> ESTOP   (latched until enable(True))
+    ENABLED/HOLDING --stale or faulted module, bus-off--> FAULT (modules disabled; latched)
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import enum
+import math
+
+import can
+import numpy as np
+
+from . import protocol as proto
+from .bus_load import worst_case_frame_bits
+from .canbus import (
+    BoundedRxQueue,
+    BusConfig,
+    BusHealth,
+    ClosedOnExit,
+    open_bus,
+    send_without_blocking,
+    start_periodic,
+)
+from .diagnostics import DiagnosticItem, Level, item
+from .trajectory import SetpointLimiter, Trajectory, TrajectoryRejected, make_trajectory
+
+
+class BridgeState(enum.Enum):
+    DISABLED = 'disabled'
+    ENABLED = 'enabled'
+    HOLDING = 'holding'
+    ESTOP = 'estop'
+    FAULT = 'fault'
+
+
+MOVING = (BridgeState.ENABLED, BridgeState.HOLDING)
+# A FEEDBACK answering a SYNC more than this many cycles old is late. One cycle is
+# normal (answers are read at the next cycle); two happen when a loaded host runs
+# two cycles back to back.
+LATE_FEEDBACK_CYCLES = 2
+HOST_STATE = {BridgeState.DISABLED: proto.HostState.DISABLED,
+              BridgeState.ENABLED: proto.HostState.ENABLED,
+              BridgeState.HOLDING: proto.HostState.ENABLED,
+              BridgeState.ESTOP: proto.HostState.ESTOP,
+              BridgeState.FAULT: proto.HostState.FAULT}
+
+
+@dataclasses.dataclass(frozen=True)
+class BridgeSettings:
+    """Timing and behaviour; see protocol.py for the defaults' reasons."""
+    control_rate_hz: float = proto.DEFAULT_CONTROL_RATE_HZ
+    command_timeout_s: float = proto.DEFAULT_COMMAND_TIMEOUT_S
+    disable_timeout_s: float = proto.DEFAULT_DISABLE_TIMEOUT_S
+    feedback_timeout_cycles: int = proto.DEFAULT_FEEDBACK_TIMEOUT_CYCLES
+    status_timeout_s: float = proto.DEFAULT_STATUS_TIMEOUT_S
+    auto_enable: bool = True          # the first valid trajectory enables the modules
+    rx_queue_size: int = 1024         # frames buffered between Notifier and control loop
+
+    def __post_init__(self):
+        for name in ('control_rate_hz', 'command_timeout_s', 'disable_timeout_s',
+                     'status_timeout_s'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a positive finite number, got {value!r}')
+        if self.disable_timeout_s <= self.command_timeout_s:
+            raise ValueError(f'disable_timeout_s ({self.disable_timeout_s}) must be greater '
+                             f'than command_timeout_s ({self.command_timeout_s})')
+        if self.feedback_timeout_cycles < 1:
+            raise ValueError(f'feedback_timeout_cycles must be >= 1, got '
+                             f'{self.feedback_timeout_cycles}')
+        if self.rx_queue_size < 1:
+            raise ValueError(f'rx_queue_size must be >= 1, got {self.rx_queue_size}')
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+
+@dataclasses.dataclass
+class ModuleTrack:
+    """What the bridge knows of one module."""
+    node_id: int
+    joint: str | None                 # joint name, None for the head module
+    feedback: proto.Feedback | None = None
+    feedback_s: float = -math.inf     # s, when the last FEEDBACK was read
+    status: proto.Status | None = None
+    status_s: float = -math.inf
+    lag_cycles: int = 0               # SYNCs between the one answered and the last sent
+    feedback_frames: int = 0
+    late_replies: int = 0
+    stale: bool = True
+
+    @property
+    def label(self) -> str:
+        return f'module {self.node_id} ({self.joint or "head"})'
+
+    @property
+    def reported_state(self) -> proto.ModuleState | None:
+        """State in the newer of the last FEEDBACK and STATUS frames."""
+        if self.feedback is not None and (self.status is None or self.feedback_s >= self.status_s):
+            return self.feedback.state
+        return None if self.status is None else self.status.state
+
+    @property
+    def fault_code(self) -> proto.FaultCode:
+        return self.status.fault_code if self.status else proto.FaultCode.NONE
+
+
+@dataclasses.dataclass(frozen=True)
+class JointStateSample:
+    stamp_s: float            # s, when the newest feedback was read
+    positions: np.ndarray     # rad, NaN for a joint never heard from
+    velocities: np.ndarray    # rad/s
+    efforts: np.ndarray       # N*m
+
+
+class BridgeCore(ClosedOnExit):
+    """Trajectories -> SETPOINT + SYNC frames; FEEDBACK/STATUS -> joint states, diagnostics.
+
+    bus: any python-can bus; the core owns it from here on (``close`` shuts it down).
+    description: the robot (joint names, limits, node ids).
+    """
+
+    def __init__(self, bus: can.BusABC, description, settings: BridgeSettings | None = None,
+                 config: BusConfig | None = None):
+        self.bus = bus
+        self.config = config
+        self.settings = settings or BridgeSettings()
+        self.protocol = proto.Protocol.for_description(description)
+        self.joint_names = tuple(description.joint_names)
+        self.limiter = SetpointLimiter(description.limits.position, description.limits.velocity)
+        self.health = BusHealth()
+        self.modules = [ModuleTrack(node, self.joint_names[k] if k < len(self.joint_names)
+                                    else None)
+                        for k, node in enumerate(self.protocol.node_ids)]
+        self._by_node = {m.node_id: m for m in self.modules}
+        self._servos = self.modules[:len(self.joint_names)]
+        self.events: collections.deque[tuple[Level, str]] = collections.deque(maxlen=256)
+        self.state = BridgeState.DISABLED
+        self.reason = 'startup'
+        self._auto_enable_allowed = True
+        self._trajectory: Trajectory | None = None
+        self._last_command_s = -math.inf
+        self._enabled_s = -math.inf
+        self._setpoint_q: np.ndarray | None = None     # rad, the last setpoints sent
+        self.last_setpoints: tuple[np.ndarray, np.ndarray] | None = None
+        self._last_sync = -1                          # counter of the last SYNC sent
+        self._estop_sent_s = -math.inf
+        self._retry: dict[int, can.Message] = {}      # id -> frame that must still go out
+        self.counts = collections.Counter()
+        self.last_rejection = ''
+        self.last_rx_error = ''
+        self._bits_seen = 0
+        self._diag_mark: _Mark | None = None
+        self._closed = False
+        self.rx = BoundedRxQueue(self.settings.rx_queue_size)
+        self._heartbeat = start_periodic(
+            bus, self.protocol.heartbeat_frame(proto.HostState.DISABLED),
+            proto.HEARTBEAT_PERIOD_S, self.health)
+        self.notifier = can.Notifier(bus, [self.rx], timeout=0.05)
+
+    @classmethod
+    def open(cls, config: BusConfig, description, settings: BridgeSettings | None = None):
+        """Open the bus of ``config`` and build the core on it."""
+        return cls(open_bus(config), description, settings, config)
+
+    @property
+    def last_sync(self) -> int:
+        """SYNC_COUNTER of the last SYNC sent, -1 before the first."""
+        return self._last_sync
+
+    # -- commands ---------------------------------------------------------------------------
+    def set_trajectory(self, joint_names, times_s, positions, velocities, start_s: float,
+                       now_s: float) -> Trajectory:
+        """Accept a trajectory (see trajectory.make_trajectory); raises TrajectoryRejected.
+
+        A rejected trajectory changes nothing and feeds no watchdog.
+        """
+        try:
+            trajectory = make_trajectory(joint_names, times_s, positions, velocities, start_s,
+                                         self.joint_names)
+        except TrajectoryRejected as exc:
+            # No event: the node logs the reason, throttled (a bad publisher repeats).
+            self.counts['trajectories_rejected'] += 1
+            self.last_rejection = str(exc)
+            raise
+        self.counts['trajectories_accepted'] += 1
+        self._trajectory = trajectory
+        self._last_command_s = now_s
+        if self.state is BridgeState.HOLDING:
+            self._set_state(BridgeState.ENABLED, 'following trajectory')
+        elif (self.state is BridgeState.DISABLED and self.settings.auto_enable
+              and self._auto_enable_allowed):
+            blockers = self._enable_blockers(now_s)
+            if blockers:
+                self.counts['auto_enable_refused'] += 1
+                self.reason = 'cannot enable: ' + '; '.join(blockers)
+            else:
+                self._enable(now_s, 'enabled by the first trajectory')
+        return trajectory
+
+    def enable(self, on: bool, now_s: float) -> tuple[bool, str]:
+        """The ~/enable service: (success, message)."""
+        if not on:
+            if self.state is BridgeState.ESTOP:
+                return True, 'e-stop stays latched until enable(true)'
+            self._disable(now_s, 'disabled by operator', allow_auto_enable=False)
+            return True, 'disabled'
+        if self.state in MOVING:
+            return True, 'already enabled'
+        blockers = self._enable_blockers(now_s)
+        if blockers:
+            return False, 'cannot enable: ' + '; '.join(blockers)
+        # Whatever was commanded before a stop is stale: hold until a new trajectory.
+        self._trajectory = None
+        self._last_command_s = now_s
+        self._enable(now_s, 'enabled by operator')
+        return True, 'enabled'
+
+    def emergency_stop(self, now_s: float, reason: str = 'e-stop service',
+                       source: proto.EstopSource = proto.EstopSource.OPERATOR) -> str:
+        """Send ESTOP at once (repeated while latched) and latch until enable(True)."""
+        self._retry.pop(proto.ENABLE_ID, None)      # an ENABLE still to go must not follow
+        if self._send(self.protocol.estop_frame(source)):
+            self._estop_sent_s = now_s
+        self._trajectory = None
+        self._auto_enable_allowed = False
+        self._set_state(BridgeState.ESTOP, reason, Level.ERROR)
+        return f'emergency stop sent: {reason}'
+
+    # -- the control cycle ----------------------------------------------------------------
+    def step(self, now_s: float) -> bool:
+        """One control cycle at ``now_s`` (s); True if new feedback arrived."""
+        self.counts['cycles'] += 1
+        new_feedback = self._drain(now_s)
+        self._watch(now_s)
+        for frame_id in sorted(self._retry):
+            if self._send(self._retry[frame_id], retry=False):
+                del self._retry[frame_id]
+        if self.state is BridgeState.ESTOP and \
+                now_s - self._estop_sent_s >= proto.ESTOP_REPEAT_PERIOD_S:
+            if self._send(self.protocol.estop_frame(), retry=False):
+                self._estop_sent_s = now_s
+        # Without all setpoints the SYNC is skipped: the modules then keep applying
+        # the previous complete set instead of a mix of old and new.
+        if self.state not in MOVING or self._send_setpoints(now_s):
+            self._send_sync()
+        return new_feedback
+
+    def _send_setpoints(self, now_s: float) -> bool:
+        if self.state is BridgeState.ENABLED and self._trajectory is not None:
+            q, dq = self._trajectory.sample(now_s)
+        else:
+            q, dq = self._setpoint_q, np.zeros(len(self.joint_names))
+        q, dq, clamped = self.limiter.apply(q, dq, self._setpoint_q, self.settings.period_s)
+        self.counts['setpoint_clamps'] += clamped
+        if not all(self._send(f, retry=False) for f in self.protocol.setpoint_frames(q, dq)):
+            self.counts['cycles_without_sync'] += 1
+            return False
+        self._setpoint_q = q
+        self.last_setpoints = (q, dq)
+        return True
+
+    def _send_sync(self) -> None:
+        counter = (self._last_sync + 1) % 256
+        if self._send(self.protocol.sync_frame(counter), retry=False):
+            self._last_sync = counter
+
+    def _send(self, frame: can.Message, retry: bool = True) -> bool:
+        """Send without blocking; a failed command frame (``retry``) goes out next cycle."""
+        if send_without_blocking(self.bus, frame, self.health):
+            self.counts['tx_frames'] += 1
+            self._bits_seen += worst_case_frame_bits(len(frame.data))
+            return True
+        if retry:
+            self._retry[frame.arbitration_id] = frame
+        return False
+
+    # -- receiving --------------------------------------------------------------------------
+    def _drain(self, now_s: float) -> bool:
+        new_feedback = False
+        for msg in self.rx.drain():
+            self.counts['rx_frames'] += 1
+            self._bits_seen += worst_case_frame_bits(min(len(msg.data), 8))
+            if msg.is_error_frame:
+                self._on_bus_change(self.health.on_error_frame(msg), now_s)
+                continue
+            try:
+                record = self.protocol.decode(msg)
+            except proto.FrameError as exc:
+                self.counts[f'rx_{exc.kind.value}'] += 1
+                self.last_rx_error = str(exc)
+                continue
+            self.counts['rx_valid'] += 1
+            self._on_bus_change(self.health.on_data_frame(), now_s)
+            new_feedback |= self._on_record(record, now_s)
+        return new_feedback
+
+    def _on_record(self, record, now_s: float) -> bool:
+        if isinstance(record, proto.Feedback):
+            module = self._by_node[record.node_id]
+            module.feedback, module.feedback_s = record, now_s
+            module.feedback_frames += 1
+            module.lag_cycles = (self._last_sync - record.sync_echo) % 256
+            if module.lag_cycles > LATE_FEEDBACK_CYCLES:
+                module.late_replies += 1
+            return True
+        if isinstance(record, proto.Status):
+            module = self._by_node[record.node_id]
+            module.status, module.status_s = record, now_s
+        elif isinstance(record, proto.Estop):
+            if self.state is not BridgeState.ESTOP:
+                self.emergency_stop(now_s, 'ESTOP frame from another node on the bus')
+        elif isinstance(record, proto.Heartbeat):
+            self.counts['rx_heartbeats'] += 1   # ours, looped back by SocketCAN's BCM
+        else:
+            self.counts['rx_other_host_frames'] += 1
+        return False
+
+    def _on_bus_change(self, change: str | None, now_s: float) -> None:
+        if change == 'bus-off':
+            self._event(Level.ERROR, 'CAN bus-off: the controller stopped transmitting')
+            self._fault(now_s, 'CAN bus-off')
+        elif change == 'recovered':
+            self._event(Level.WARN, f'CAN bus recovered from bus-off '
+                                    f'({self.health.recoveries} time(s))')
+
+    # -- watchdogs --------------------------------------------------------------------------
+    def _watch(self, now_s: float) -> None:
+        if self.state in MOVING:
+            age = now_s - self._last_command_s
+            if age > self.settings.disable_timeout_s:
+                self._disable(now_s, f'command timeout: no trajectory for {age:.2f} s',
+                              allow_auto_enable=True)
+            elif self.state is BridgeState.ENABLED and age > self.settings.command_timeout_s:
+                self._set_state(BridgeState.HOLDING,
+                                f'no trajectory for {age:.2f} s: holding pose', Level.WARN)
+        for module in self.modules:
+            stale = self._is_stale(module, now_s)
+            if stale != module.stale:
+                module.stale = stale
+                if stale:
+                    self._event(Level.ERROR, f'{module.label} stale: no frames for '
+                                             f'{now_s - self._last_heard(module):.3f} s')
+                else:
+                    self._event(Level.OK, f'{module.label} reporting')
+        if self.state not in MOVING:
+            return
+        problems = [f'{m.label} stale' for m in self.modules if m.stale]
+        problems += [f'{m.label} fault {m.fault_code.name}' for m in self.modules
+                     if m.fault_code is not proto.FaultCode.NONE
+                     or m.reported_state is proto.ModuleState.FAULT]
+        grace_s = self.settings.feedback_timeout_cycles * self.settings.period_s
+        if now_s - self._enabled_s > grace_s:
+            if any(m.reported_state is proto.ModuleState.ESTOP for m in self.modules):
+                self.emergency_stop(now_s, 'a module reports ESTOP')
+                return
+            problems += [f'{m.label} not enabled ({m.reported_state.name})'
+                         for m in self._servos if not m.stale
+                         and m.reported_state is not proto.ModuleState.ENABLED]
+        if problems:
+            self._fault(now_s, '; '.join(problems))
+
+    def _is_stale(self, module: ModuleTrack, now_s: float) -> bool:
+        if module.joint is None:
+            return now_s - module.status_s > self.settings.status_timeout_s
+        return now_s - module.feedback_s > \
+            self.settings.feedback_timeout_cycles * self.settings.period_s
+
+    @staticmethod
+    def _last_heard(module: ModuleTrack) -> float:
+        return module.status_s if module.joint is None else module.feedback_s
+
+    def _enable_blockers(self, now_s: float) -> list[str]:
+        blockers = [f'{m.label} {"silent" if m.stale else "fault " + m.fault_code.name}'
+                    for m in self.modules if m.stale or m.fault_code is not proto.FaultCode.NONE]
+        if self.health.state == 'bus-off':
+            blockers.append('CAN bus-off')
+        return blockers
+
+    # -- transitions ------------------------------------------------------------------------
+    def _enable(self, now_s: float, reason: str) -> None:
+        self._retry.pop(proto.ESTOP_ID, None)
+        self._send(self.protocol.enable_frame(True))
+        # Start from where the joints are: enabling never jumps.
+        self._setpoint_q = np.array([m.feedback.position for m in self._servos])
+        self._enabled_s = now_s
+        self._set_state(BridgeState.ENABLED, reason)
+
+    def _disable(self, now_s: float, reason: str, allow_auto_enable: bool) -> None:
+        self._send(self.protocol.enable_frame(False))
+        self._trajectory = None
+        self._auto_enable_allowed = allow_auto_enable
+        self._set_state(BridgeState.DISABLED, reason, Level.WARN)
+
+    def _fault(self, now_s: float, reason: str) -> None:
+        """Safe stop: disable every module and latch until enable(True)."""
+        if self.state not in MOVING:
+            return
+        self._send(self.protocol.enable_frame(False))
+        self._trajectory = None
+        self._auto_enable_allowed = False
+        self._set_state(BridgeState.FAULT, reason, Level.ERROR)
+
+    def _set_state(self, state: BridgeState, reason: str, level: Level = Level.OK) -> None:
+        changed = state is not self.state
+        self.state, self.reason = state, reason
+        if changed:
+            self._event(level, f'{state.value}: {reason}')
+            try:
+                self._heartbeat.modify_data(self.protocol.heartbeat_frame(HOST_STATE[state]))
+            except (can.CanError, AttributeError, ValueError) as exc:
+                self.health.on_send_error(can.CanOperationError(str(exc)))
+
+    def _event(self, level: Level, text: str) -> None:
+        self.events.append((level, text))
+
+    # -- outputs ----------------------------------------------------------------------------
+    def joint_state(self) -> JointStateSample:
+        """Latest feedback of each joint (NaN if never heard); stale values stay as last read."""
+        n = len(self._servos)
+        q, dq, tau = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+        stamp = -math.inf
+        for k, module in enumerate(self._servos):
+            if module.feedback is not None:
+                q[k], dq[k], tau[k] = (module.feedback.position, module.feedback.velocity,
+                                       module.feedback.torque)
+                stamp = max(stamp, module.feedback_s)
+        return JointStateSample(stamp, q, dq, tau)
+
+    def diagnostics(self, now_s: float) -> list[DiagnosticItem]:
+        """The bridge, the bus and every module, as diagnostic records.
+
+        Warnings about dropped or malformed frames cover the time since the previous call.
+        """
+        mark = self._diag_mark or _Mark(now_s, collections.Counter(), 0, 0)
+        self._diag_mark = _Mark(now_s, collections.Counter(self.counts), self._bits_seen,
+                                self.health.tx_queue_full)
+        hw = f'{self.config.interface}:{self.config.channel}' if self.config else 'can'
+        return [self._state_item(now_s), self._bus_item(now_s, mark, hw),
+                *(self._module_item(m, now_s, hw) for m in self.modules)]
+
+    def _bus_item(self, now_s: float, mark: _Mark, hw: str) -> DiagnosticItem:
+        health, counts = self.health, self.counts
+        bitrate = self.config.bitrate if self.config else proto.BITRATE_BPS
+        interval = now_s - mark.time_s
+        load = (self._bits_seen - mark.bits) / (interval * bitrate) if interval > 0 else 0.0
+        bad_keys = [f'rx_{k.value}' for k in proto.FrameErrorKind]
+        new_bad = sum(counts[k] - mark.counts[k] for k in bad_keys)
+        new_full = health.tx_queue_full - mark.tx_queue_full
+        warnings = [health.state if health.state == 'error-passive' else '',
+                    f'{new_full} frames dropped: transmit queue full' if new_full else '',
+                    f'{new_bad} malformed/unknown frames ignored' if new_bad else '',
+                    f'{self.rx.dropped} received frames dropped' if self.rx.dropped else '']
+        warnings = [w for w in warnings if w]
+        if health.state == 'bus-off':
+            level, message = Level.ERROR, 'bus-off'
+        elif warnings:
+            level, message = Level.WARN, ', '.join(warnings)
+        elif health.recoveries:
+            level, message = Level.OK, f'{health.state} (recovered from bus-off ' \
+                                       f'{health.recoveries}x)'
+        else:
+            level, message = Level.OK, health.state
+        cfg = self.config
+        values = [('interface', cfg.interface if cfg else ''),
+                  ('channel', cfg.channel if cfg else ''), ('bitrate_bps', bitrate),
+                  ('bus_state', health.state), ('tx_frames', counts['tx_frames']),
+                  ('tx_queue_full', health.tx_queue_full), ('tx_errors', health.tx_errors),
+                  ('last_tx_error', health.last_tx_error), ('rx_frames', counts['rx_frames']),
+                  *((k, counts[k]) for k in bad_keys),
+                  ('last_rx_error', self.last_rx_error), ('rx_queue_dropped', self.rx.dropped),
+                  ('rx_listener_errors', self.rx.error_count),
+                  ('rx_other_host_frames', counts['rx_other_host_frames']),
+                  ('error_frames', health.error_frames), ('bus_off_count', health.bus_off_count),
+                  ('bus_recoveries', health.recoveries),
+                  ('bus_load_percent', f'{100 * load:.1f}')]
+        return item('can bus', level, message, hw, values)
+
+    def _state_item(self, now_s: float) -> DiagnosticItem:
+        counts = self.counts
+        level = {BridgeState.ENABLED: Level.OK, BridgeState.DISABLED: Level.OK,
+                 BridgeState.HOLDING: Level.WARN, BridgeState.ESTOP: Level.ERROR,
+                 BridgeState.FAULT: Level.ERROR}[self.state]
+        values = [('state', self.state.value), ('reason', self.reason),
+                  ('control_rate_hz', self.settings.control_rate_hz),
+                  ('cycles', counts['cycles']),
+                  ('trajectories_accepted', counts['trajectories_accepted']),
+                  ('trajectories_rejected', counts['trajectories_rejected']),
+                  ('last_rejection', self.last_rejection),
+                  ('setpoint_clamps', counts['setpoint_clamps']),
+                  ('cycles_without_sync', counts['cycles_without_sync']),
+                  ('command_age_s', f'{now_s - self._last_command_s:.3f}')]
+        return item('bridge', level, f'{self.state.value}: {self.reason}', 'bridge', values)
+
+    def _module_item(self, m: ModuleTrack, now_s: float, hw: str) -> DiagnosticItem:
+        heard = self._last_heard(m)
+        state = m.reported_state
+        if heard == -math.inf:
+            level, message = Level.STALE, 'no frames received'
+        elif m.stale:
+            level, message = Level.ERROR, f'stale: silent for {now_s - heard:.3f} s'
+        elif m.fault_code is not proto.FaultCode.NONE or state is proto.ModuleState.FAULT:
+            level, message = Level.ERROR, f'fault {m.fault_code.name}'
+        elif m.lag_cycles > LATE_FEEDBACK_CYCLES:
+            level, message = Level.WARN, f'feedback late by {m.lag_cycles} cycles'
+        else:
+            level, message = Level.OK, state.name if state is not None else 'ok'
+        fb, st = m.feedback, m.status
+        values = [('node_id', m.node_id), ('joint', m.joint or ''),
+                  ('state', state.name if state is not None else ''),
+                  ('fault_code', m.fault_code.name), ('age_s', f'{now_s - heard:.3f}'),
+                  ('feedback_lag_cycles', m.lag_cycles), ('late_replies', m.late_replies),
+                  ('feedback_frames', m.feedback_frames),
+                  ('position_rad', f'{fb.position:.4f}' if fb else ''),
+                  ('velocity_rad_s', f'{fb.velocity:.3f}' if fb else ''),
+                  ('torque_nm', f'{fb.torque:.3f}' if fb else ''),
+                  ('bus_voltage_v', f'{st.bus_voltage:.2f}' if st else ''),
+                  ('temperature_c', f'{st.temperature:.1f}' if st else '')]
+        return item(m.label, level, message, f'{hw}/node{m.node_id}', values)
+
+    # -- shutdown ---------------------------------------------------------------------------
+    def close(self) -> None:
+        """Safe stop (disable the modules if they were moving), then release the bus."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.state in MOVING:
+            send_without_blocking(self.bus, self.protocol.enable_frame(False), self.health)
+        self._heartbeat.stop()
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+
+@dataclasses.dataclass(frozen=True)
+class _Mark:
+    """Counters at the previous diagnostics call."""
+    time_s: float
+    counts: collections.Counter
+    bits: int
+    tx_queue_full: int

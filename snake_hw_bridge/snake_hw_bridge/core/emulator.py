@@ -1,0 +1,304 @@
+"""The nine modules' firmware, emulated on the far side of a CAN bus (ROS-free).
+
+Listens like the real modules (same DBC): SETPOINT frames are stored, SYNC
+applies them to the servo model (:mod:`.servo_model`) and is answered at once
+by each servo module's FEEDBACK; STATUS goes out every STATUS_PERIOD_S. The
+firmware watchdog stops an enabled module that has not seen a host heartbeat
+for FIRMWARE_WATCHDOG_TIMEOUT_S; ESTOP brakes and latches until ENABLE.
+
+Frames are handled on the Notifier thread (the reply latency is the point);
+:meth:`EmulatorCore.tick` runs the watchdog, delayed replies and STATUS from
+a timer. A lock keeps the two apart. Faults are injected with
+:class:`FaultInjection`. Every state change is queued in ``events`` as text
+(``module 3 watchdog stop``, ``module 3 e-stop``, ...) for the node to log.
+"""
+from __future__ import annotations
+
+import collections
+import dataclasses
+import heapq
+import itertools
+import math
+import threading
+import time
+
+import can
+
+from . import protocol as proto
+from .canbus import BusConfig, BusHealth, ClosedOnExit, open_bus, send_without_blocking
+from .diagnostics import DiagnosticItem, Level, item
+from .servo_model import Drive, ServoBank, ServoParams
+
+UNUSED_ID_BASE = 0x1F0     # + node id: ids the DBC leaves free (corrupted-frame fault)
+NOMINAL_BUS_VOLTAGE_V = 24.0
+AMBIENT_TEMPERATURE_C = 30.0
+TEMPERATURE_PER_TORQUE_C = 2.0   # degC per N*m, a crude copper-loss stand-in
+FAULTED_STATUS = {proto.FaultCode.OVERTEMPERATURE: ('temperature', 95.0),
+                  proto.FaultCode.UNDERVOLTAGE: ('bus_voltage', 9.0)}
+
+
+@dataclasses.dataclass(frozen=True)
+class FaultInjection:
+    """Faults by CAN node id.
+
+    silent: send nothing at all. corrupt: FEEDBACK replaced in turn by a truncated
+    frame, an out-of-range STATE, and a frame on an unused id. delayed: FEEDBACK
+    sent ``reply_delay_s`` late. faulted: report ``fault_code`` and refuse to enable.
+    """
+    silent: frozenset = frozenset()
+    corrupt: frozenset = frozenset()
+    delayed: frozenset = frozenset()
+    reply_delay_s: float = 0.05
+    faulted: frozenset = frozenset()
+    fault_code: proto.FaultCode = proto.FaultCode.OVERCURRENT
+
+    def check(self, node_ids) -> None:
+        known = set(node_ids)
+        for name in ('silent', 'corrupt', 'delayed', 'faulted'):
+            unknown = set(getattr(self, name)) - known
+            if unknown:
+                raise ValueError(f'{name}: unknown node ids {sorted(unknown)}; '
+                                 f'modules are {sorted(known)}')
+        if not (math.isfinite(self.reply_delay_s) and self.reply_delay_s >= 0):
+            raise ValueError(f'reply_delay_s must be >= 0 s, got {self.reply_delay_s}')
+        if self.faulted and self.fault_code is proto.FaultCode.NONE:
+            raise ValueError('fault_code must not be NONE when modules are faulted')
+
+
+class _Receiver(can.Listener):
+    def __init__(self, core: EmulatorCore):
+        self.core = core
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.core.on_message(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        self.core.counts['rx_errors'] += 1
+
+
+class EmulatorCore(ClosedOnExit):
+    """All modules of a description behind one bus.
+
+    clock: monotonic seconds; injected so tests can control the watchdog.
+    watchdog_timeout_s: the firmware's; only tests on a loaded machine lengthen it.
+    """
+
+    def __init__(self, bus: can.BusABC, description, faults: FaultInjection | None = None,
+                 clock=time.monotonic, servo: ServoParams | None = None,
+                 watchdog_timeout_s: float = proto.FIRMWARE_WATCHDOG_TIMEOUT_S):
+        self.bus = bus
+        self.watchdog_timeout_s = watchdog_timeout_s
+        self.protocol = proto.Protocol.for_description(description)
+        self.node_ids = self.protocol.node_ids
+        self.joint_names = tuple(description.joint_names)
+        self._servo_index = {node: k for k, node in enumerate(self.protocol.servo_node_ids)}
+        self.servos = ServoBank(len(self._servo_index),
+                                servo or ServoParams.from_description(description))
+        self.states = {node: proto.ModuleState.DISABLED for node in self.node_ids}
+        self._clock = clock
+        self._lock = threading.RLock()
+        self.counts = collections.Counter()
+        self.health = BusHealth()
+        self.events: collections.deque[tuple[Level, str]] = collections.deque(maxlen=512)
+        self.faults = FaultInjection()
+        self.set_faults(faults or FaultInjection())
+        self._pending: dict[int, tuple[float, float]] = {}   # servo index -> (rad, rad/s)
+        self._heartbeat_s = -math.inf
+        self._updated_s = clock()
+        self._status_s = -math.inf
+        self._delayed: list[tuple[float, int, can.Message]] = []
+        self._sequence = itertools.count()
+        self._corruption = itertools.cycle(('truncated', 'out_of_range', 'unused_id'))
+        self.last_sync = -1
+        self._closed = False
+        self.notifier = can.Notifier(bus, [_Receiver(self)], timeout=0.05)
+
+    @classmethod
+    def open(cls, config: BusConfig, description, faults: FaultInjection | None = None,
+             **kwargs) -> EmulatorCore:
+        return cls(open_bus(config), description, faults, **kwargs)
+
+    def set_faults(self, faults: FaultInjection) -> None:
+        """Change the injected faults (a cleared fault leaves the module disabled)."""
+        faults.check(self.node_ids)
+        with self._lock:
+            for node in set(self.faults.faulted) - set(faults.faulted):
+                self.states[node] = proto.ModuleState.DISABLED
+                self._event(Level.OK, f'module {node} fault cleared')
+            self.faults = faults
+            self._apply_faults()
+
+    # -- frames from the host (Notifier thread) -----------------------------------------
+    def on_message(self, msg: can.Message) -> None:
+        if msg.is_error_frame:
+            return
+        try:
+            record = self.protocol.decode(msg)
+        except proto.FrameError:
+            self.counts['invalid_frames'] += 1
+            return
+        with self._lock:
+            now = self._clock()
+            if isinstance(record, proto.Heartbeat):
+                self._heartbeat_s = now
+            elif isinstance(record, proto.Setpoints):
+                for joint, value in record.joints.items():
+                    self._pending[joint - 1] = value
+                self.counts['setpoint_frames'] += 1
+            elif isinstance(record, proto.Sync):
+                self._on_sync(record.counter, now)
+            elif isinstance(record, proto.Enable):
+                self._on_enable(record.on, now)
+            elif isinstance(record, proto.Estop):
+                self._on_estop()
+            else:
+                self.counts['ignored_frames'] += 1
+
+    def _on_sync(self, counter: int, now: float) -> None:
+        self._advance(now)
+        for k, value in self._pending.items():
+            if self.states[self.protocol.servo_node_ids[k]] is proto.ModuleState.ENABLED:
+                self.servos.set_reference(k, *value)
+        self._pending.clear()
+        self.last_sync = counter
+        self.counts['syncs'] += 1
+        for node, k in self._servo_index.items():
+            if node in self.faults.silent:
+                continue
+            frame = self.protocol.feedback_frame(
+                node, float(self.servos.q[k]), float(self.servos.dq[k]),
+                float(self.servos.tau[k]), self.states[node], counter)
+            if node in self.faults.corrupt:
+                frame = self._corrupted(node, frame)
+            if node in self.faults.delayed:
+                heapq.heappush(self._delayed, (now + self.faults.reply_delay_s,
+                                               next(self._sequence), frame))
+            else:
+                self._send(frame)
+
+    def _corrupted(self, node: int, frame: can.Message) -> can.Message:
+        kind = next(self._corruption)
+        self.counts[f'corrupted_{kind}'] += 1
+        if kind == 'truncated':
+            return can.Message(arbitration_id=frame.arbitration_id, is_extended_id=False,
+                               data=frame.data[:5])
+        if kind == 'out_of_range':
+            k = self._servo_index[node]
+            return self.protocol.feedback_frame(node, float(self.servos.q[k]), 0.0, 0.0,
+                                                255, self.last_sync, strict=False)
+        return can.Message(arbitration_id=UNUSED_ID_BASE + node, is_extended_id=False,
+                           data=frame.data)
+
+    def _on_enable(self, on: bool, now: float) -> None:
+        heartbeat_fresh = now - self._heartbeat_s <= self.watchdog_timeout_s
+        for node in self.node_ids:
+            state = self.states[node]
+            if not on:
+                if state is proto.ModuleState.ENABLED:
+                    self._set(node, proto.ModuleState.DISABLED, Drive.LIMP, 'disabled')
+            elif node in self.faults.faulted or state is proto.ModuleState.ENABLED:
+                continue
+            elif not heartbeat_fresh:
+                self._event(Level.WARN, f'module {node} enable refused: no host heartbeat')
+            else:
+                if node in self._servo_index:
+                    self.servos.hold(self._servo_index[node])
+                self._set(node, proto.ModuleState.ENABLED, Drive.ACTIVE, 'enabled')
+
+    def _on_estop(self) -> None:
+        for node in self.node_ids:
+            if self.states[node] not in (proto.ModuleState.ESTOP, proto.ModuleState.FAULT):
+                self._set(node, proto.ModuleState.ESTOP, Drive.BRAKE, 'e-stop', Level.WARN)
+
+    # -- periodic work (timer thread) -----------------------------------------------------
+    def tick(self, now: float | None = None) -> None:
+        """Watchdog, delayed replies and STATUS frames; call every EMULATOR_TICK_PERIOD_S."""
+        with self._lock:
+            now = self._clock() if now is None else now
+            self._advance(now)
+            if now - self._heartbeat_s > self.watchdog_timeout_s:
+                for node in self.node_ids:
+                    if self.states[node] is proto.ModuleState.ENABLED:
+                        self._set(node, proto.ModuleState.WATCHDOG_STOP, Drive.LIMP,
+                                  'watchdog stop', Level.WARN)
+            self._apply_faults()
+            while self._delayed and self._delayed[0][0] <= now:
+                self._send(heapq.heappop(self._delayed)[2])
+            if now - self._status_s >= proto.STATUS_PERIOD_S:
+                self._status_s = now
+                for node in self.node_ids:
+                    if node not in self.faults.silent:
+                        self._send(self._status_frame(node))
+
+    def _status_frame(self, node: int) -> can.Message:
+        k = self._servo_index.get(node)
+        torque = abs(float(self.servos.tau[k])) if k is not None else 0.0
+        values = {'bus_voltage': NOMINAL_BUS_VOLTAGE_V,
+                  'temperature': AMBIENT_TEMPERATURE_C + TEMPERATURE_PER_TORQUE_C * torque}
+        code = proto.FaultCode.NONE
+        if node in self.faults.faulted:
+            code = self.faults.fault_code
+            key, value = FAULTED_STATUS.get(code, (None, None))
+            if key:
+                values[key] = value
+        return self.protocol.status_frame(node, values['bus_voltage'], values['temperature'],
+                                          code, self.states[node])
+
+    def _apply_faults(self) -> None:
+        for node in self.faults.faulted:
+            if self.states[node] is not proto.ModuleState.FAULT:
+                self._set(node, proto.ModuleState.FAULT, Drive.LIMP,
+                          f'fault {self.faults.fault_code.name}', Level.ERROR)
+
+    def _advance(self, now: float) -> None:
+        # A long gap (a paused process) is not integrated in one go.
+        self.servos.advance(min(now - self._updated_s, 0.1))
+        self._updated_s = now
+
+    def _set(self, node: int, state: proto.ModuleState, drive: Drive, text: str,
+             level: Level = Level.OK) -> None:
+        self.states[node] = state
+        if node in self._servo_index:
+            self.servos.drive[self._servo_index[node]] = drive
+        self._event(level, f'module {node} {text}')
+
+    def _send(self, frame: can.Message) -> None:
+        if send_without_blocking(self.bus, frame, self.health):
+            self.counts['tx_frames'] += 1
+
+    def _event(self, level: Level, text: str) -> None:
+        self.events.append((level, text))
+
+    # -- outputs ---------------------------------------------------------------------------
+    def diagnostics(self) -> list[DiagnosticItem]:
+        with self._lock:
+            now = self._clock()
+            items = []
+            for node in self.node_ids:
+                k = self._servo_index.get(node)
+                state = self.states[node]
+                injected = [name for name in ('silent', 'corrupt', 'delayed', 'faulted')
+                            if node in getattr(self.faults, name)]
+                level = Level.ERROR if state is proto.ModuleState.FAULT else (
+                    Level.WARN if state in (proto.ModuleState.ESTOP,
+                                            proto.ModuleState.WATCHDOG_STOP) else Level.OK)
+                values = [('node_id', node), ('state', state.name),
+                          ('joint', self.joint_names[k] if k is not None else ''),
+                          ('injected_faults', ','.join(injected)),
+                          ('heartbeat_age_s', f'{now - self._heartbeat_s:.3f}'),
+                          ('syncs', self.counts['syncs'])]
+                if k is not None:
+                    values += [('position_rad', f'{self.servos.q[k]:.4f}'),
+                               ('velocity_rad_s', f'{self.servos.dq[k]:.3f}'),
+                               ('torque_nm', f'{self.servos.tau[k]:.3f}')]
+                items.append(item(f'module {node}', level, state.name, f'emulated node {node}',
+                                  values))
+            return items
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self.notifier.stop()
+        self.bus.shutdown()
+

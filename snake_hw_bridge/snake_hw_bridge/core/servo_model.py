@@ -1,0 +1,96 @@
+"""A bank of joint servos as the module emulator runs them (NumPy, ROS-free).
+
+Each servo drives a rigid load with the description's PD law (snake.yaml ``servo``)::
+
+    tau = clip(kp*(q_ref - q) + kd*(dq_ref - dq), -torque_limit, torque_limit)
+    J * ddq = tau - b * dq,         |dq| <= velocity_limit,  |q| <= position_limit
+
+J is the load's inertia about the joint and b a viscous stand-in for ground
+friction, so the reported torque is the one the motor would need. Between two
+setpoints the firmware moves the position reference on with the velocity
+setpoint (linear interpolation, as a drive's interpolated position mode does),
+for at most ``interpolation_horizon_s``, so a lost host does not drag it far.
+Integrated
+with semi-implicit Euler at a fixed sub-step: this runs for every module at the
+control rate in real time, and the torque and speed saturations make the
+right-hand side non-smooth, where scipy's adaptive solvers would crawl.
+"""
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+import numpy as np
+
+
+class Drive(enum.IntEnum):
+    """What a module's motor does."""
+    LIMP = 0      # no torque: the load coasts against its damping
+    ACTIVE = 1    # PD towards the reference
+    BRAKE = 2     # held where it is (e-stop brake)
+
+
+@dataclasses.dataclass(frozen=True)
+class ServoParams:
+    kp: float              # N*m/rad
+    kd: float              # N*m*s/rad
+    torque_limit: float    # N*m
+    velocity_limit: float  # rad/s
+    position_limit: float  # rad
+    inertia: float         # kg*m^2, load about the joint (+ reflected rotor inertia)
+    damping: float         # N*m*s/rad, viscous load
+    max_substep_s: float = 5e-4
+    interpolation_horizon_s: float = 0.01
+
+    @classmethod
+    def from_description(cls, description, damping: float = 0.05) -> ServoParams:
+        """A module's load: the next link as a rod pivoting at the joint, m*L^2/3."""
+        link = description.link
+        inertia = link.mass * link.length ** 2 / 3.0 + description.servo.rotor_inertia
+        return cls(description.servo.kp, description.servo.kd, description.limits.torque,
+                   description.limits.velocity, description.limits.position, inertia, damping)
+
+
+class ServoBank:
+    """``n`` servos with state ``q`` (rad), ``dq`` (rad/s), last torque ``tau`` (N*m)."""
+
+    def __init__(self, n: int, params: ServoParams):
+        self.params = params
+        self.q = np.zeros(n)
+        self.dq = np.zeros(n)
+        self.tau = np.zeros(n)
+        self.q_ref = np.zeros(n)        # rad, at the last setpoint
+        self.dq_ref = np.zeros(n)       # rad/s
+        self.ref_age = np.zeros(n)      # s since the last setpoint
+        self.drive = np.full(n, Drive.LIMP, dtype=int)
+
+    def set_reference(self, index, q_ref, dq_ref) -> None:
+        self.q_ref[index], self.dq_ref[index], self.ref_age[index] = q_ref, dq_ref, 0.0
+
+    def advance(self, dt: float) -> None:
+        """Integrate ``dt`` seconds with the current references and drive modes."""
+        if dt <= 0:
+            return
+        p = self.params
+        steps = max(1, int(np.ceil(dt / p.max_substep_s)))
+        h = dt / steps
+        active = self.drive == Drive.ACTIVE
+        brake = self.drive == Drive.BRAKE
+        for _ in range(steps):
+            self.ref_age += h
+            moving = self.ref_age <= p.interpolation_horizon_s
+            q_ref = self.q_ref + self.dq_ref * np.minimum(self.ref_age, p.interpolation_horizon_s)
+            dq_ref = np.where(moving, self.dq_ref, 0.0)
+            pd = p.kp * (q_ref - self.q) + p.kd * (dq_ref - self.dq)
+            tau = np.where(active, np.clip(pd, -p.torque_limit, p.torque_limit), 0.0)
+            dq = self.dq + h * (tau - p.damping * self.dq) / p.inertia
+            dq = np.clip(np.where(brake, 0.0, dq), -p.velocity_limit, p.velocity_limit)
+            q = self.q + h * dq
+            at_stop = np.abs(q) > p.position_limit
+            self.q = np.clip(q, -p.position_limit, p.position_limit)
+            self.dq = np.where(at_stop, 0.0, dq)
+            self.tau = tau
+
+    def hold(self, index) -> None:
+        """Reference = where the servo is, zero velocity (bumpless enable)."""
+        self.set_reference(index, self.q[index], 0.0)

@@ -1,0 +1,108 @@
+"""``ros2 run snake_hw_bridge module_emulator``: the nine modules' firmware on a CAN bus.
+
+Answers the bridge like the real modules (:class:`snake_hw_bridge.core.emulator.EmulatorCore`),
+logs every module state change as one line (``module 3 watchdog stop``,
+``module 3 e-stop``, ``module 3 enabled``, ``module 3 fault OVERCURRENT``)
+and publishes each module's state on ``/diagnostics`` as
+``module_emulator: module <n>``. Faults are injected by parameter, also at run time.
+"""
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+
+from snake_description import interface
+from snake_description.description import load_description
+
+from . import conversions, parameters
+from .core import protocol as proto
+from .core.emulator import EmulatorCore, FaultInjection
+from .core.servo_model import ServoParams
+from .parameters import ParameterSpec, node_ids
+from .runtime import CoreNode, run
+
+_FAULT_CODES = ', '.join(c.name for c in proto.FaultCode if c is not proto.FaultCode.NONE)
+EMULATOR_PARAMETERS = [
+    ParameterSpec('silent_modules', None, 'node ids that send nothing',
+                  dynamic_typing=True),
+    ParameterSpec('corrupt_modules', None,
+                  'node ids whose FEEDBACK is corrupted (wrong length, out of range, unused id)',
+                  dynamic_typing=True),
+    ParameterSpec('delayed_modules', None,
+                  'node ids whose FEEDBACK is sent reply_delay_s late', dynamic_typing=True),
+    ParameterSpec('reply_delay_s', 0.05, 's, delay of the delayed modules', minimum=0.0,
+                  maximum=10.0),
+    ParameterSpec('faulted_modules', None,
+                  'node ids that report fault_code and refuse to enable', dynamic_typing=True),
+    ParameterSpec('fault_code', proto.FaultCode.OVERCURRENT.name, f'one of {_FAULT_CODES}'),
+    ParameterSpec('watchdog_timeout_s', proto.FIRMWARE_WATCHDOG_TIMEOUT_S,
+                  's without a host heartbeat before a module stops itself (the firmware\'s '
+                  'is 0.1 s; lengthen only for a loaded test machine)', read_only=True,
+                  minimum=0.01, maximum=10.0),
+    ParameterSpec('load_damping', 0.05, 'N*m*s/rad, viscous load on each servo',
+                  read_only=True, minimum=0.0, maximum=100.0),
+    ParameterSpec('diagnostics_period_s', 0.5, 's between /diagnostics messages',
+                  read_only=True, minimum=0.05, maximum=60.0),
+]
+
+
+def faults_from(values: dict) -> FaultInjection:
+    def ids(name):
+        return node_ids(name, values[name])
+    try:
+        code = proto.FaultCode[str(values['fault_code']).upper()]
+    except KeyError:
+        raise ValueError(f'fault_code must be one of {_FAULT_CODES}, '
+                         f'got {values["fault_code"]!r}') from None
+    return FaultInjection(silent=ids('silent_modules'), corrupt=ids('corrupt_modules'),
+                          delayed=ids('delayed_modules'), reply_delay_s=values['reply_delay_s'],
+                          faulted=ids('faulted_modules'), fault_code=code)
+
+
+class EmulatorNode(CoreNode):
+
+    def __init__(self, **kwargs):
+        super().__init__('module_emulator', **kwargs)
+        self.description = load_description()
+        specs, values, self.config = parameters.declare_with_bus(
+            self, self.description, 'vcan0', EMULATOR_PARAMETERS)
+        faults = faults_from(values)
+        servo = ServoParams.from_description(self.description, damping=values['load_damping'])
+        self.core = EmulatorCore.open(self.config, self.description, faults, servo=servo,
+                                      watchdog_timeout_s=values['watchdog_timeout_s'])
+        parameters.on_change(self, specs, lambda v: faults_from(v).check(self.core.node_ids),
+                             self._apply_parameters)
+        self._diagnostics_pub = self.create_publisher(
+            DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
+        self.create_timer(proto.EMULATOR_TICK_PERIOD_S, self._on_tick)
+        self.create_timer(values['diagnostics_period_s'], self._publish_diagnostics)
+        self.get_logger().info(
+            f'module_emulator: {len(self.core.node_ids)} modules (nodes '
+            f'{list(self.core.node_ids)}) on {self.config.interface} {self.config.channel}; '
+            f'faults: {self._describe(faults)}')
+
+    @staticmethod
+    def _describe(faults: FaultInjection) -> str:
+        parts = [f'{name}={sorted(getattr(faults, name))}'
+                 for name in ('silent', 'corrupt', 'delayed', 'faulted') if getattr(faults, name)]
+        return ', '.join(parts) or 'none'
+
+    def _apply_parameters(self, values, changes) -> None:
+        faults = faults_from(values)
+        self.core.set_faults(faults)
+        self.get_logger().info(f'faults now: {self._describe(faults)}')
+
+    def _on_tick(self) -> None:
+        self.core.tick()
+        self.log_core_events()
+
+    def _publish_diagnostics(self) -> None:
+        self._diagnostics_pub.publish(conversions.diagnostics_msg(
+            self.core.diagnostics(), self.get_name(), self.now_s()))
+
+
+def main(args=None) -> int:
+    return run(EmulatorNode, args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

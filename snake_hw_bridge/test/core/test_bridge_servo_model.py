@@ -1,0 +1,86 @@
+"""The emulator's servo model against closed-form behaviour."""
+import math
+
+import numpy as np
+import pytest
+
+from snake_description.description import load_description
+from snake_hw_bridge.core.servo_model import Drive, ServoBank, ServoParams
+
+PARAMS = ServoParams.from_description(load_description(), damping=0.05)
+
+
+def bank(n=3):
+    servos = ServoBank(n, PARAMS)
+    servos.drive[:] = Drive.ACTIVE
+    return servos
+
+
+def test_step_response_settles_without_overshoot_inside_the_limits():
+    servos = bank()
+    servos.q_ref[:] = [0.5, -0.3, 1.0]
+    peak_tau, peak_dq, history = 0.0, 0.0, []
+    for _ in range(500):
+        servos.advance(0.002)
+        peak_tau = max(peak_tau, np.max(np.abs(servos.tau)))
+        peak_dq = max(peak_dq, np.max(np.abs(servos.dq)))
+        history.append(servos.q.copy())
+    np.testing.assert_allclose(servos.q, servos.q_ref, atol=1e-3)
+    assert peak_tau <= PARAMS.torque_limit + 1e-12 and peak_dq <= PARAMS.velocity_limit
+    # kd^2 > 4 kp J: overdamped, so never past the reference.
+    assert PARAMS.kd ** 2 > 4 * PARAMS.kp * PARAMS.inertia
+    history = np.array(history)
+    assert np.all(history * np.sign(servos.q_ref) <= np.abs(servos.q_ref) + 1e-9)
+
+
+def test_constant_velocity_tracking_needs_the_damping_torque():
+    """Following q_ref = v*t at steady state, J*ddq = 0, so the motor supplies b*v."""
+    servos = bank(1)
+    v, h = 2.0, PARAMS.max_substep_s
+    torques = []
+    for k in range(1400):           # 0.7 s: about 28 time constants of the slow pole
+        servos.set_reference(0, v * k * h, v)
+        servos.advance(h)
+        torques.append(servos.tau[0])
+    assert servos.dq[0] == pytest.approx(v, rel=1e-3)
+    assert np.mean(torques[-200:]) == pytest.approx(PARAMS.damping * v, rel=0.02)
+
+
+def test_reference_moves_on_with_the_velocity_setpoint_for_a_while_only():
+    servos = bank(1)
+    v = 1.0
+    servos.set_reference(0, 0.0, v)
+    servos.advance(5 * PARAMS.interpolation_horizon_s)
+    # The reference stopped at v * horizon; the servo settles there, not further.
+    assert servos.q[0] == pytest.approx(v * PARAMS.interpolation_horizon_s, abs=2e-3)
+    for _ in range(200):
+        servos.advance(0.005)
+    assert servos.q[0] == pytest.approx(v * PARAMS.interpolation_horizon_s, abs=1e-3)
+
+
+def test_limp_servo_coasts_down_exponentially():
+    servos = ServoBank(1, PARAMS)
+    servos.dq[:] = 1.0
+    servos.advance(0.02)
+    expected = math.exp(-PARAMS.damping / PARAMS.inertia * 0.02)
+    assert servos.dq[0] == pytest.approx(expected, rel=0.01)
+    assert servos.tau[0] == 0.0
+
+
+def test_brake_holds_still():
+    servos = bank(1)
+    servos.dq[:] = 3.0
+    servos.drive[:] = Drive.BRAKE
+    q = servos.q.copy()
+    servos.advance(0.1)
+    assert servos.dq[0] == 0.0 and servos.q[0] == pytest.approx(q[0])
+
+
+def test_result_does_not_depend_on_how_time_is_cut():
+    a, b = bank(), bank()
+    for s in (a, b):
+        s.q_ref[:] = [0.4, -0.4, 0.2]
+    a.advance(0.1)
+    for _ in range(100):
+        b.advance(0.001)
+    np.testing.assert_allclose(a.q, b.q, atol=2e-3)

@@ -1,0 +1,493 @@
+"""Bridge core and module emulator back to back on one CAN bus, in one process.
+
+:class:`BridgeBackToBack` is the suite; its bus is the class attributes
+``INTERFACE``/``CHANNEL``/``BITRATE``. Here it runs on python-can's ``virtual``
+bus (:class:`TestBridgeBackToBackVirtual`); the vcan VM re-runs it on SocketCAN
+by subclassing with ``INTERFACE = 'socketcan'`` and ``CHANNEL = 'vcan0'``
+(like python-can's test/back2back_test.py). A monitor bus records every frame;
+the test decodes them with cantools from the DBC, not with the code under test.
+"""
+from __future__ import annotations
+
+import dataclasses
+import errno
+import time
+
+import can
+import cantools
+import numpy as np
+import pytest
+
+from snake_description.description import load_description
+from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator
+from snake_hw_bridge.core import protocol as proto
+from snake_hw_bridge.core.bridge import BridgeSettings, BridgeState
+from snake_hw_bridge.core.canbus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, BusConfig
+from snake_hw_bridge.core.diagnostics import Level
+from snake_hw_bridge.core.emulator import FaultInjection
+from snake_hw_bridge.core.loopback import LoopbackRig, virtual_config
+from snake_hw_bridge.core.trajectory import SetpointLimiter, TrajectoryRejected
+
+DESCRIPTION = load_description()
+NAMES = DESCRIPTION.joint_names
+N_JOINTS = DESCRIPTION.n_joints
+DB = cantools.database.load_file(str(proto.DBC_PATH))
+# Short command timeouts keep the suite fast; feedback timeouts are long enough that a
+# loaded machine (2 cores shared) does not make modules stale by accident.
+FAST = BridgeSettings(command_timeout_s=0.1, disable_timeout_s=0.3, feedback_timeout_cycles=40,
+                      status_timeout_s=2.0)
+PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
+WAIT_S = 3.0      # deadline for conditions that normally hold within a few cycles
+# Python's heartbeat thread can be late by more than the firmware's 100 ms on a loaded
+# machine (SocketCAN sends it from the kernel); only the watchdog test keeps 100 ms.
+PATIENT_FIRMWARE_S = 1.0
+
+
+def decoded(frames, name_prefix):
+    """(frame, cantools-decoded signals) of the frames whose DBC name starts so."""
+    out = []
+    for frame in frames:
+        if frame.is_error_frame:
+            continue
+        try:
+            message = DB.get_message_by_frame_id(frame.arbitration_id)
+        except KeyError:
+            continue
+        if message.name.startswith(name_prefix):
+            out.append((message.name, DB.decode_message(frame.arbitration_id, frame.data,
+                                                        decode_choices=False)))
+    return out
+
+
+def setpoints_per_sync(frames):
+    """[(q rad, dq rad/s)] of the SETPOINT frames preceding each SYNC, from cantools."""
+    values, result = {}, []
+    for name, signals in decoded(frames, ''):
+        if name.startswith('SETPOINT_'):
+            values.update(signals)
+        elif name == 'SYNC' and values:
+            q = [values[f'JOINT_{j}_POSITION'] for j in range(1, N_JOINTS + 1)]
+            dq = [values[f'JOINT_{j}_VELOCITY'] for j in range(1, N_JOINTS + 1)]
+            result.append((np.array(q), np.array(dq)))
+            values = {}
+    return result
+
+
+def ramped_gait(duration_s: float, points_per_s: int = 50):
+    """(times s, q rad, dq rad/s) of the gait generator starting from straight, as the
+    gait node streams it: the paper's shape, slowed to omega = 1 rad/s so that a loaded
+    test machine cannot make the emulated servos fall behind."""
+    gait = GaitGenerator(N_JOINTS, dataclasses.replace(PAPER_EFFICIENT_GAIT, omega=1.0),
+                         position_limit=DESCRIPTION.limits.position, amplitude_rate=1.0,
+                         omega_rate=1.0, ramp_time=0.5)
+    gait.enable(True)
+    times = np.arange(int(duration_s * points_per_s) + 1) / points_per_s
+    q, dq = [], []
+    for _ in times:
+        sample = gait.sample([0.0])
+        q.append(sample.q[0])
+        dq.append(sample.dq[0])
+        gait.step(1.0 / points_per_s)
+    return times, np.array(q), np.array(dq)
+
+
+def feedback_per_sync(frames):
+    """(syncs, joints) array: each servo module's last FEEDBACK position at each SYNC."""
+    latest, rows = {}, []
+    nodes = DESCRIPTION.can.node_ids[:N_JOINTS]
+    for name, signals in decoded(frames, ''):
+        if name.startswith('FEEDBACK_'):
+            latest[int(name.split('_')[1])] = signals['POSITION']
+        elif name == 'SYNC' and len(latest) == N_JOINTS:
+            rows.append([latest[n] for n in nodes])
+    return np.array(rows)
+
+
+def wait_for_frame(rig, name, signals, timeout_s=WAIT_S) -> bool:
+    """Wait until the monitor sees frame ``name`` with ``signals``, without stepping."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if (name, signals) in decoded(rig.monitored(), name):
+            return True
+        time.sleep(0.001)
+    return False
+
+
+def constant_trajectory(rig, q, duration_s=5.0):
+    now = time.monotonic()
+    points = [list(q), list(q)]
+    rig.bridge.set_trajectory(NAMES, [0.0, duration_s], points, [[], []], now, now)
+
+
+def reporting(rig):
+    """``rig`` once every module has reported."""
+    assert rig.run_until(lambda: not any(m.stale for m in rig.bridge.modules), WAIT_S), \
+        [m.label for m in rig.bridge.modules if m.stale]
+    return rig
+
+
+class BridgeBackToBack:
+    """The suite; subclasses choose the bus."""
+    INTERFACE = 'virtual'
+    CHANNEL = None              # None: a fresh virtual channel per rig
+    BITRATE = 1_000_000
+    CAN_INJECT_ERROR_FRAMES = True   # the monitor can send error frames on this bus
+
+    def bus_config(self) -> BusConfig:
+        if self.CHANNEL is None:
+            return virtual_config(self.BITRATE)
+        return BusConfig(self.INTERFACE, self.CHANNEL, self.BITRATE)
+
+    @pytest.fixture
+    def make_rig(self):
+        rigs = []
+
+        def make(settings: BridgeSettings = FAST, faults: FaultInjection | None = None,
+                 watchdog_timeout_s: float = PATIENT_FIRMWARE_S):
+            rig = LoopbackRig(self.bus_config(), DESCRIPTION, settings, faults,
+                              watchdog_timeout_s=watchdog_timeout_s)
+            rigs.append(rig)
+            return rig
+        yield make
+        for rig in rigs:
+            rig.close()
+
+    @pytest.fixture
+    def rig(self, make_rig):
+        """A rig (short command timeouts) whose modules have all reported once."""
+        return reporting(make_rig())
+
+    @pytest.fixture
+    def enabled(self, rig):
+        """A rig holding the straight pose, enabled."""
+        constant_trajectory(rig, np.zeros(N_JOINTS))
+        assert rig.bridge.state is BridgeState.ENABLED
+        assert rig.run_until(lambda: all(s is proto.ModuleState.ENABLED
+                                         for s in rig.emulator.states.values()), WAIT_S)
+        return rig
+
+    # -- the data path ------------------------------------------------------------------
+    def test_gait_trajectory_reaches_the_bus_and_feedback_comes_back(self, make_rig):
+        rig = reporting(make_rig(PATIENT))
+        times, q, dq = ramped_gait(duration_s=1.0)
+        rig.monitored()
+        start = time.monotonic()
+        trajectory = rig.bridge.set_trajectory(NAMES, times, q, dq, start, start)
+        first_cycle = len(rig.cycle_times)
+        rig.run_for(0.4)
+        frames = rig.monitored()
+
+        # Every SYNC carries limit(trajectory(t_cycle)), frame by frame, to DBC resolution.
+        sent = setpoints_per_sync(frames)
+        cycle_times = rig.cycle_times[first_cycle:]
+        assert len(sent) == len(cycle_times) >= 40, (len(sent), len(cycle_times))
+        limiter = SetpointLimiter(DESCRIPTION.limits.position, DESCRIPTION.limits.velocity)
+        previous = np.zeros(N_JOINTS)      # the emulated joints start straight
+        for (q_sent, dq_sent), t in zip(sent, cycle_times):
+            q, dq = trajectory.sample(t)
+            q, dq, _ = limiter.apply(q, dq, previous, rig.period_s)
+            np.testing.assert_allclose(q_sent, q, atol=0.6e-4)
+            np.testing.assert_allclose(dq_sent, dq, atol=0.6e-3)
+            previous = q_sent
+        assert np.ptp(np.array([q for q, _ in sent]), axis=0).max() > 0.2   # it moved
+
+        # Joint states are the FEEDBACK frames the bridge read last, and follow the setpoints.
+        feedback = {}
+        for name, signals in decoded(frames, 'FEEDBACK_'):
+            feedback[(int(name.split('_')[1]), signals['SYNC_ECHO'])] = signals
+        state = rig.bridge.joint_state()
+        for k, module in enumerate(rig.bridge.modules[:N_JOINTS]):
+            frame = feedback[(module.node_id, module.feedback.sync_echo)]
+            assert state.positions[k] == pytest.approx(frame['POSITION'], abs=1e-9)
+            assert state.velocities[k] == pytest.approx(frame['VELOCITY'], abs=1e-9)
+            assert state.efforts[k] == pytest.approx(frame['TORQUE'], abs=1e-9)
+        assert np.all(np.abs(state.efforts) <= DESCRIPTION.limits.torque)
+        assert np.max(np.abs(state.efforts)) > 1e-3
+        # The emulated joints follow the setpoints. A FEEDBACK answering SYNC k reports the
+        # joint after it moved one period towards setpoint k-1: compare with that one.
+        measured = feedback_per_sync(frames)
+        commanded = np.array([q for q, _ in sent])[-len(measured):]    # both end at the last SYNC
+        assert np.median(np.abs(measured[1:] - commanded[:-1])) < 0.02
+
+    def test_all_modules_report_and_diagnostics_are_ok(self, make_rig):
+        rig = reporting(make_rig(PATIENT))
+        constant_trajectory(rig, np.zeros(N_JOINTS))
+
+        def all_ok():
+            items = rig.bridge.diagnostics(time.monotonic())
+            return all(i.level is Level.OK for i in items), items
+        assert rig.run_until(lambda: all_ok()[0], WAIT_S), all_ok()[1]
+        assert len(all_ok()[1]) == 2 + len(DESCRIPTION.can.node_ids)
+        assert not np.any(np.isnan(rig.bridge.joint_state().positions))
+
+    # -- safety -------------------------------------------------------------------------
+    def test_command_watchdog_holds_the_pose_then_disables(self, enabled):
+        rig, bridge = enabled, enabled.bridge
+        q = np.linspace(-0.2, 0.2, N_JOINTS)
+        now = time.monotonic()
+        bridge.set_trajectory(NAMES, [0.0, 0.05], [list(q), list(q)], [[], []], now, now)
+        assert rig.run_until(lambda: bridge.state is BridgeState.HOLDING, WAIT_S)
+        assert time.monotonic() - now >= FAST.command_timeout_s
+        hold = bridge.last_setpoints[0]         # on the way to q, or q if there already
+        rig.monitored()
+        rig.run_for(0.05)
+        frames = rig.monitored()
+        held = setpoints_per_sync(frames)
+        assert held and all(np.allclose(qs, hold, atol=1e-4) and not np.any(dqs)
+                            for qs, dqs in held)
+        assert rig.run_until(lambda: bridge.state is BridgeState.DISABLED, WAIT_S)
+        assert time.monotonic() - now >= FAST.disable_timeout_s
+        assert 'command timeout' in bridge.reason
+        frames += rig.monitored()
+        assert ('ENABLE', {'ENABLE_COMMAND': 0}) in decoded(frames, 'ENABLE')
+        assert rig.run_until(lambda: all(s is proto.ModuleState.DISABLED
+                                         for s in rig.emulator.states.values()), WAIT_S)
+        # A new trajectory after a command timeout enables again (auto_enable).
+        constant_trajectory(rig, hold)
+        assert bridge.state is BridgeState.ENABLED
+
+    def test_silent_module_is_stale_and_the_robot_stops(self, enabled):
+        rig, bridge = enabled, enabled.bridge
+        rig.emulator.set_faults(FaultInjection(silent=frozenset({3})))
+        start = time.monotonic()
+        assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
+        limit_s = FAST.feedback_timeout_cycles * FAST.period_s
+        assert limit_s <= time.monotonic() - start < limit_s + 0.5
+        assert 'module 3 (joint_3) stale' in bridge.reason
+        item = {i.name: i for i in bridge.diagnostics(time.monotonic())}['module 3 (joint_3)']
+        assert item.level is Level.ERROR and 'stale' in item.message
+        assert rig.run_until(lambda: rig.emulator.states[1] is proto.ModuleState.DISABLED, WAIT_S)
+        ok, message = bridge.enable(True, time.monotonic())
+        assert not ok and 'module 3 (joint_3) silent' in message
+        rig.emulator.set_faults(FaultInjection())
+        assert rig.run_until(lambda: not bridge.modules[2].stale, WAIT_S)
+        assert bridge.enable(True, time.monotonic())[0]
+        assert bridge.state is BridgeState.ENABLED
+
+    def test_emergency_stop_goes_out_at_once_and_latches(self, enabled):
+        rig, bridge = enabled, enabled.bridge
+        rig.monitored()
+        bridge.emergency_stop(time.monotonic())
+        # On the bus before the next control cycle.
+        assert wait_for_frame(rig, 'ESTOP', {'ESTOP_SOURCE': proto.EstopSource.OPERATOR})
+        assert rig.run_until(lambda: all(s is proto.ModuleState.ESTOP
+                                         for s in rig.emulator.states.values()), WAIT_S)
+        assert wait_for_frame(rig, 'HOST_HEARTBEAT', {'HOST_STATE': proto.HostState.ESTOP})
+        stopped = [t for _, t in rig.emulator.events if t.endswith('e-stop')]
+        assert sorted(stopped) == sorted(f'module {n} e-stop' for n in rig.emulator.node_ids)
+        constant_trajectory(rig, np.zeros(N_JOINTS))       # no auto-enable out of an e-stop
+        assert bridge.enable(False, time.monotonic())[0]
+        frames = []
+        assert rig.run_until(lambda: frames.extend(rig.monitored()) or
+                             len(decoded(frames, 'ESTOP')) >= 2, WAIT_S)  # repeated while latched
+        assert bridge.state is BridgeState.ESTOP
+        assert not setpoints_per_sync(frames)
+        ok, _ = bridge.enable(True, time.monotonic())
+        assert ok and bridge.state is BridgeState.ENABLED
+        assert rig.run_until(lambda: all(s is proto.ModuleState.ENABLED
+                                         for s in rig.emulator.states.values()), WAIT_S)
+
+    def test_estop_frame_from_another_node_latches_the_bridge(self, enabled):
+        enabled.inject(enabled.bridge.protocol.estop_frame())
+        assert enabled.run_until(lambda: enabled.bridge.state is BridgeState.ESTOP, WAIT_S)
+
+    def test_modules_stop_on_their_own_when_the_host_dies(self, make_rig):
+        rig = reporting(make_rig(PATIENT, watchdog_timeout_s=proto.FIRMWARE_WATCHDOG_TIMEOUT_S))
+        constant_trajectory(rig, np.zeros(N_JOINTS))
+        assert rig.run_until(lambda: all(s is proto.ModuleState.ENABLED
+                                         for s in rig.emulator.states.values()), WAIT_S)
+        # The host process dies: its socket closes (and with it the heartbeat), no safe stop.
+        rig.bridge.notifier.stop()
+        rig.bridge.bus.shutdown()
+        died = time.monotonic()
+        deadline = died + 2.0
+        while time.monotonic() < deadline and any(
+                s is not proto.ModuleState.WATCHDOG_STOP for s in rig.emulator.states.values()):
+            rig.emulator.tick()
+            time.sleep(proto.EMULATOR_TICK_PERIOD_S)
+        elapsed = time.monotonic() - died
+        assert all(s is proto.ModuleState.WATCHDOG_STOP for s in rig.emulator.states.values())
+        assert proto.FIRMWARE_WATCHDOG_TIMEOUT_S - proto.HEARTBEAT_PERIOD_S <= elapsed \
+            <= proto.WATCHDOG_STOP_BOUND_S + 0.15      # slack for a loaded test machine
+        lines = [t for _, t in rig.emulator.events if t.endswith('watchdog stop')]
+        assert len(lines) == len(rig.emulator.node_ids)
+
+    def test_heartbeat_period(self, rig):
+        rig.monitored()
+        rig.run_for(0.3)
+        stamps = [f.timestamp for f in rig.monitored() if f.arbitration_id == proto.HEARTBEAT_ID]
+        assert len(stamps) >= 10
+        # The mean period: python-can's thread task catches up after a stall of this process.
+        mean_period = (stamps[-1] - stamps[0]) / (len(stamps) - 1)
+        assert mean_period == pytest.approx(proto.HEARTBEAT_PERIOD_S, rel=0.25)
+
+    @pytest.mark.parametrize('mutate, reason', [
+        (lambda p, v, n: (p[:1] + [[np.nan] * N_JOINTS] + p[2:], v, n), 'not finite'),
+        (lambda p, v, n: (p[:1] + [[np.inf] * N_JOINTS] + p[2:], v, n), 'not finite'),
+        (lambda p, v, n: ([p[0], p[1][:-1]] + p[2:], v, n), '7 positions for 8 joints'),
+        (lambda p, v, n: (p, [[0.0] * (N_JOINTS + 1)] * len(p), n), '9 velocities'),
+        (lambda p, v, n: (p, v, n[:-1]), 'joint names'),
+    ], ids=['nan', 'inf', 'short-point', 'long-velocities', 'missing-joint'])
+    def test_bad_trajectories_are_rejected_and_nothing_is_sent(self, rig, mutate, reason):
+        bridge = rig.bridge
+        positions = [[0.1] * N_JOINTS for _ in range(3)]
+        positions, velocities, names = mutate(positions, [[]] * 3, list(NAMES))
+        rig.monitored()
+        now = time.monotonic()
+        with pytest.raises(TrajectoryRejected, match=reason):
+            bridge.set_trajectory(names, [0.0, 0.1, 0.2], positions, velocities, now, now)
+        rig.run_for(0.05)
+        frames = rig.monitored()
+        assert not decoded(frames, 'SETPOINT_') and not decoded(frames, 'ENABLE')
+        assert bridge.state is BridgeState.DISABLED
+        assert bridge.counts['trajectories_rejected'] == 1
+        assert reason in bridge.last_rejection
+
+    def test_bad_trajectory_leaves_the_running_one_in_charge(self, enabled):
+        rig, bridge = enabled, enabled.bridge
+        q = np.full(N_JOINTS, 0.05)
+        constant_trajectory(rig, q)
+        rig.run_for(0.03)
+        now = time.monotonic()
+        with pytest.raises(TrajectoryRejected):
+            bridge.set_trajectory(NAMES, [0.0], [[np.nan] * N_JOINTS], [[]], now, now)
+        rig.monitored()
+        rig.run_for(0.1)
+        assert all(np.allclose(qs, q, atol=1e-4) for qs, _ in setpoints_per_sync(rig.monitored()))
+
+    @pytest.mark.parametrize('frame, counter', [
+        (can.Message(arbitration_id=proto.feedback_id(2), data=bytes(5), is_extended_id=False),
+         'rx_wrong_length'),
+        (can.Message(arbitration_id=0x7F0, data=bytes(8), is_extended_id=False), 'rx_unknown_id'),
+        (can.Message(arbitration_id=proto.feedback_id(2), data=b'\xff' * 8,
+                     is_extended_id=False), 'rx_out_of_range'),
+        (can.Message(arbitration_id=proto.feedback_id(2), data=bytes(8), is_extended_id=True),
+         'rx_bad_format'),
+    ], ids=['wrong-length', 'unknown-id', 'out-of-range', 'extended-id'])
+    def test_malformed_frames_are_counted_and_ignored(self, rig, frame, counter):
+        bridge = rig.bridge
+        bridge.diagnostics(time.monotonic())
+        before = bridge.counts[counter]
+        rig.inject(frame)
+        assert rig.run_until(lambda: bridge.counts[counter] == before + 1, WAIT_S)
+        assert bridge.state is BridgeState.DISABLED and not bridge.modules[1].stale
+        bus = {i.name: i for i in bridge.diagnostics(time.monotonic())}['can bus']
+        assert bus.level is Level.WARN and 'malformed' in bus.message
+        assert dict(bus.values)[counter] == str(before + 1)
+
+    def test_corrupted_and_delayed_modules(self, make_rig):
+        faults = FaultInjection(corrupt=frozenset({2}), delayed=frozenset({4}),
+                                reply_delay_s=0.1)
+        rig = make_rig(faults=faults)
+        rig.run_for(0.5)
+        bridge = rig.bridge
+        for counter in ('rx_wrong_length', 'rx_out_of_range', 'rx_unknown_id'):
+            assert bridge.counts[counter] > 10, counter
+        items = {i.name: i for i in bridge.diagnostics(time.monotonic())}
+        assert items['module 2 (joint_2)'].level in (Level.STALE, Level.ERROR)
+        delayed = items['module 4 (joint_4)']
+        assert delayed.level is Level.WARN and 'late' in delayed.message
+        assert bridge.modules[3].lag_cycles >= 3
+
+    def test_module_fault_code_stops_the_robot_and_blocks_enable(self, enabled):
+        rig, bridge = enabled, enabled.bridge
+        rig.emulator.set_faults(FaultInjection(faulted=frozenset({5}),
+                                               fault_code=proto.FaultCode.OVERTEMPERATURE))
+        assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
+        assert 'module 5 (joint_5) fault' in bridge.reason
+        assert rig.run_until(lambda: bridge.modules[4].fault_code
+                             is proto.FaultCode.OVERTEMPERATURE, WAIT_S)
+        item = {i.name: i for i in bridge.diagnostics(time.monotonic())}['module 5 (joint_5)']
+        assert item.level is Level.ERROR and 'OVERTEMPERATURE' in item.message
+        assert dict(item.values)['temperature_c'] == '95.0'
+        ok, message = bridge.enable(True, time.monotonic())
+        assert not ok and 'OVERTEMPERATURE' in message
+
+    def test_bus_off_is_reported_and_recovered(self, enabled):
+        if not self.CAN_INJECT_ERROR_FRAMES:
+            pytest.skip('this bus cannot inject error frames')
+        rig, bridge = enabled, enabled.bridge
+        rig.inject(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True, data=bytes(8)))
+        assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
+        assert bridge.reason == 'CAN bus-off'
+        assert (Level.ERROR, 'CAN bus-off: the controller stopped transmitting') in bridge.events
+        rig.inject(can.Message(arbitration_id=CAN_ERR_RESTARTED, is_error_frame=True,
+                               data=bytes(8)))
+        # Recovered by the restart frame or by the next valid frame, whichever comes first.
+        assert rig.run_until(lambda: bridge.health.state == 'ok', WAIT_S)
+        assert bridge.health.recoveries == 1 and bridge.health.bus_off_count == 1
+        bus = {i.name: i for i in bridge.diagnostics(time.monotonic())}['can bus']
+        assert 'recovered from bus-off 1x' in bus.message
+        assert bridge.state is BridgeState.FAULT        # latched until the operator enables
+        assert bridge.enable(True, time.monotonic())[0]
+
+    def test_full_transmit_queue_neither_crashes_nor_blocks(self, enabled, monkeypatch):
+        rig, bridge = enabled, enabled.bridge
+        real_send = bridge.bus.send
+
+        def enobufs(msg, timeout=None):
+            raise can.CanOperationError('Failed to transmit: No buffer space available',
+                                        errno.ENOBUFS)
+        monkeypatch.setattr(bridge.bus, 'send', enobufs)
+        syncs = bridge.counts['tx_frames']
+        worst = 0.0
+        for _ in range(50):
+            start = time.perf_counter()
+            rig.cycle()
+            worst = max(worst, time.perf_counter() - start)
+        assert worst < 0.5       # blocking would be forever; this is scheduling noise
+        assert bridge.health.tx_queue_full >= 50 and bridge.counts['tx_frames'] == syncs
+        assert bridge.counts['cycles_without_sync'] >= 50
+        bus = {i.name: i for i in bridge.diagnostics(time.monotonic())}['can bus']
+        assert bus.level is Level.WARN and 'transmit queue full' in bus.message
+        monkeypatch.setattr(bridge.bus, 'send', real_send)
+        rig.monitored()
+        rig.run_for(0.05)
+        assert setpoints_per_sync(rig.monitored())
+
+    def test_command_frames_lost_to_a_full_queue_go_out_later_in_order(self, enabled,
+                                                                      monkeypatch):
+        rig, bridge = enabled, enabled.bridge
+        real_send = bridge.bus.send
+
+        def full(msg, timeout=None):
+            raise can.CanOperationError('Transmit buffer full')
+        monkeypatch.setattr(bridge.bus, 'send', full)
+        assert bridge.enable(False, time.monotonic())[0]
+        monkeypatch.setattr(bridge.bus, 'send', real_send)
+        assert rig.run_until(lambda: all(s is proto.ModuleState.DISABLED
+                                         for s in rig.emulator.states.values()), WAIT_S)
+        # An ENABLE still waiting when an e-stop comes must not go out after it.
+        monkeypatch.setattr(bridge.bus, 'send', full)
+        assert bridge.enable(True, time.monotonic())[0]
+        bridge.emergency_stop(time.monotonic())
+        rig.emulator.events.clear()
+        monkeypatch.setattr(bridge.bus, 'send', real_send)
+        assert rig.run_until(lambda: all(s is proto.ModuleState.ESTOP
+                                         for s in rig.emulator.states.values()), WAIT_S)
+        rig.run_for(0.05)
+        assert set(rig.emulator.states.values()) == {proto.ModuleState.ESTOP}
+        assert not [t for _, t in rig.emulator.events if t.endswith(' enabled')]
+
+    def test_closing_the_bridge_disables_the_modules(self, enabled):
+        enabled.monitored()
+        enabled.bridge.close()
+        assert wait_for_frame(enabled, 'ENABLE', {'ENABLE_COMMAND': 0})
+
+
+class TestBridgeBackToBackVirtual(BridgeBackToBack):
+    """The suite on python-can's in-process virtual bus."""
+
+    def test_real_full_virtual_queue(self, make_rig):
+        """A receiver whose queue is full makes python-can's send fail: counted, not fatal."""
+        rig = make_rig()
+        rig.run_until(lambda: not any(m.stale for m in rig.bridge.modules), 2.0)
+        stuck = can.Bus(interface='virtual', channel=rig.config.channel, rx_queue_size=4)
+        try:
+            for _ in range(20):
+                start = time.perf_counter()
+                rig.cycle()
+                assert time.perf_counter() - start < 0.5
+            assert rig.bridge.health.tx_queue_full > 0
+        finally:
+            stuck.shutdown()

@@ -1,0 +1,419 @@
+"""The bag's messages as NumPy time series, ROS-free.
+
+This is the bags package's one module that knows message fields: it reads the
+dataclasses rosbags decodes (field names as in the .msg files), never rclpy
+messages.  Times are int ns since the epoch.
+
+Time base, chosen per topic: a topic whose messages all carry a non-zero
+``header.stamp`` is timed by its header stamps (the publisher's clock: sim
+time under ``use_sim_time``, sample time on hardware); otherwise by the bag's
+log time (the recorder's receive time).  :attr:`BagSeries.time_bases` says
+which was used.
+
+Clocks.  Every topic's latency, the median of (receive time - its time), is
+measured and compared with /joint_states' (:attr:`BagSeries.clock_offsets_s`:
+the difference, what would put the topic on the joint-state clock).  A topic
+timed on another base than /joint_states (receive times against header
+stamps, or the reverse) is always shifted by that offset when it exceeds
+:data:`CLOCK_TOLERANCE_NS`: the two are different clocks.  Two header-stamped
+topics are taken to share one clock unless ``align_clocks`` is given: on one
+machine they do, and their latencies differ only because a publisher ran late
+(a sim behind real time under load stamps its states with the time they were
+due and sends them late), so shifting would move the reference against the
+joint states.  With ``align_clocks`` (bags from publishers on machines with
+unsynchronised clocks) header-stamped topics are shifted too; without it an
+offset above the tolerance is only a warning.  Applied shifts:
+:attr:`BagSeries.clock_shifts_s`.  Only a constant offset is corrected.
+
+The sim node's cumulative energy integrals (``/diagnostics`` keys
+:data:`SIM_LEDGER_KEYS`, sim only) become a :class:`SimEnergyLedger`, timed by
+their message's header stamp like any topic, under the source name
+``'/diagnostics [<status name>]'``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Iterable
+
+import numpy as np
+
+from snake_description import interface
+from snake_gait.core import SerpenoidParams
+
+from ..core.energy_ledger import window_means
+from .reader import BagError, BagReader
+
+# DiagnosticStatus keys of the gait node's status (snake_gait gait_node).
+GAIT_PARAMETER_KEYS = ('alpha', 'beta', 'gamma', 'omega')
+GAIT_STATE_KEY = 'state'
+ENABLED_STATES = {'starting': True, 'running': True, 'stopping': False, 'stopped': False}
+# DiagnosticStatus keys of the robot's physical constants (snake_sim sim_node):
+# the viscous tangential coefficient C_T (1/s) and the total mass (kg).
+C_T_KEY = 'c_t'
+TOTAL_MASS_KEY = 'total_mass'
+# Cumulative energy integrals of the sim node's status (snake_sim.core.energy_ledger):
+# integral of P_in (J), of the friction dissipation P_L (J) and of K_E (J*s).
+SIM_LEDGER_KEYS = ('input_energy_J', 'dissipated_energy_J', 'kinetic_energy_integral_Js')
+# Receive-latency differences between topics stay below this on one unloaded
+# machine; a larger clock offset is shifted (other time base, or align_clocks)
+# or warned about.  At the gait's joint speeds 20 ms is ~4 % tracking error.
+CLOCK_TOLERANCE_NS = 20_000_000
+
+
+@dataclasses.dataclass(frozen=True)
+class JointStates:
+    """sensor_msgs/JointState samples: t_ns (T,), arrays (T, n) in rad, rad/s, N*m."""
+    t_ns: np.ndarray
+    names: tuple
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Odometry:
+    """nav_msgs/Odometry: t_ns (K,), COM position xy m (K, 2), heading rad (K,)."""
+    t_ns: np.ndarray
+    xy: np.ndarray
+    heading: np.ndarray
+
+    def shifted(self, ns: int) -> Odometry:
+        return dataclasses.replace(self, t_ns=self.t_ns + ns)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajectoryReference:
+    """The commanded joint angles as a trajectory controller would follow them.
+
+    knots_ns (K,) and positions rad (K, n), joints in the joint-state order.
+    Each message's points (stamp + time_from_start) apply until the next
+    message's stamp, which supersedes them; linear interpolation between.
+    """
+    knots_ns: np.ndarray
+    positions: np.ndarray
+
+    def shifted(self, ns: int) -> TrajectoryReference:
+        return dataclasses.replace(self, knots_ns=self.knots_ns + ns)
+
+    def at(self, t_ns: np.ndarray) -> np.ndarray:
+        """rad (T, n) at t_ns (T,); NaN outside the knots' time span."""
+        t = np.asarray(t_ns, dtype=np.int64)
+        x = (t - self.knots_ns[0]).astype(float)
+        knots = (self.knots_ns - self.knots_ns[0]).astype(float)
+        q = np.column_stack([np.interp(x, knots, column) for column in self.positions.T])
+        q[(t < self.knots_ns[0]) | (t > self.knots_ns[-1])] = np.nan
+        return q
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitStatus:
+    """The gait node's state at t_ns: its current shape, and whether it is on."""
+    t_ns: int
+    params: SerpenoidParams
+    enabled: bool | None   # None: the status has no 'state' key
+
+
+@dataclasses.dataclass(frozen=True)
+class SimEnergyLedger:
+    """The sim's cumulative energy integrals (:data:`SIM_LEDGER_KEYS`) at t_ns (K,).
+
+    input_energy J, dissipated_energy J, kinetic_energy_integral J*s: (K,),
+    in arrival order.  They restart from 0 when the sim restarts.
+    """
+    source: str            # where in the bag: '/diagnostics [<status name>]'
+    t_ns: np.ndarray
+    input_energy: np.ndarray
+    dissipated_energy: np.ndarray
+    kinetic_energy_integral: np.ndarray
+
+    def shifted(self, ns: int) -> SimEnergyLedger:
+        return dataclasses.replace(self, t_ns=self.t_ns + ns)
+
+    def window_means(self, start_ns: int, end_ns: int) -> tuple | None:
+        """(mean P_in W, mean P_L W, mean K_E J, covered s) over [start_ns, end_ns].
+
+        From the integrals interpolated linearly at the window ends
+        (:func:`snake_sim.core.energy_ledger.window_means`), within the run
+        between two sim restarts that overlaps the window most; a window the
+        samples do not cover is cut to the part they cover (``covered``).
+        None if nothing of it is covered.
+        """
+        restarts = np.flatnonzero((np.diff(self.t_ns) <= 0)
+                                  | (np.diff(self.dissipated_energy) < 0)
+                                  | (np.diff(self.kinetic_energy_integral) < 0)) + 1
+        bounds = [0, *restarts.tolist(), len(self.t_ns)]
+        runs = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 2]
+
+        def overlap_ns(run):
+            return min(end_ns, self.t_ns[run][-1]) - max(start_ns, self.t_ns[run][0])
+
+        run = max(runs, key=overlap_ns, default=None)
+        if run is None or not overlap_ns(run) > 0:
+            return None
+        # Seconds from the window start: float epoch seconds would lose ~0.2 us.
+        rows = np.column_stack(((self.t_ns[run] - start_ns) * 1e-9, self.input_energy[run],
+                                self.dissipated_energy[run], self.kinetic_energy_integral[run]))
+        return (*window_means(rows, 0.0, (end_ns - start_ns) * 1e-9), overlap_ns(run) * 1e-9)
+
+
+@dataclasses.dataclass(frozen=True)
+class BagSeries:
+    """Everything the report needs from one bag."""
+    joint_states: JointStates
+    odometry: Odometry | None
+    reference: TrajectoryReference | None
+    gait: tuple            # of GaitStatus, in time order
+    c_t: float | None      # 1/s, from a diagnostics key 'c_t' if any status had one
+    total_mass: float | None   # kg, from a diagnostics key 'total_mass' likewise
+    sim_ledger: SimEnergyLedger | None   # the sim's energy integrals (None: not a sim bag)
+    time_bases: dict       # source -> 'header' | 'receive'
+    clock_offsets_s: dict  # source -> s, measured: what would put it on the joint-state clock
+    clock_shifts_s: dict   # source -> s added to its times (0: not shifted)
+    align_clocks: bool     # header-stamped sources were shifted too
+    warnings: tuple        # of str
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> int ns."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _duration_to_ns(duration) -> int:
+    return int(duration.sec) * 1_000_000_000 + int(duration.nanosec)
+
+
+class _Clocks:
+    """Per source (a topic, or a status on one): the time base chosen and the
+    median receive latency (receive time - its time, ns)."""
+
+    def __init__(self):
+        self.bases: dict = {}
+        self.latencies_ns: dict = {}
+
+    def choose(self, source, header_ns, log_ns) -> np.ndarray:
+        """Header stamps if every one is non-zero, else log (receive) times."""
+        header_ns = np.asarray(header_ns, dtype=np.int64)
+        log_ns = np.asarray(log_ns, dtype=np.int64)
+        if len(header_ns) and np.all(header_ns > 0):
+            self.bases[source] = 'header'
+            self.latencies_ns[source] = int(np.median(log_ns - header_ns))
+            return header_ns
+        self.bases[source] = 'receive'
+        self.latencies_ns[source] = 0
+        return log_ns
+
+    def offset_ns(self, source, master) -> int:
+        """ns that would put ``source``'s times on ``master``'s clock (by latencies)."""
+        return self.latencies_ns[source] - self.latencies_ns[master]
+
+    def shift_ns(self, source, master, align_clocks: bool) -> int:
+        """ns to add to ``source``'s times: its offset where it is taken as a clock offset."""
+        offset = self.offset_ns(source, master)
+        same_base = self.bases[source] == self.bases[master] == 'header'
+        if abs(offset) <= CLOCK_TOLERANCE_NS or (same_base and not align_clocks):
+            return 0
+        return offset
+
+
+def _yaw(q) -> float:
+    """rad, heading about z of a geometry_msgs/Quaternion (REP-103, CCW positive)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _read_topic(bag: BagReader, topic: str) -> Iterable[tuple[int, object]]:
+    for raw in bag.raw_messages([topic]):
+        yield raw.log_time_ns, bag.decode(raw)
+
+
+def read_joint_states(bag: BagReader, topic: str, clocks: _Clocks, warnings: list):
+    names, rows, header_ns, log_ns = None, [], [], []
+    skipped = 0
+    for log_time, msg in _read_topic(bag, topic):
+        n = len(msg.name)
+        if names is None:
+            names = tuple(msg.name)
+        if tuple(msg.name) != names or len(msg.position) != n:
+            skipped += 1
+            continue
+        if len(msg.velocity) != n or len(msg.effort) != n:
+            raise BagError(f'{bag.path}: {topic} has no velocity or effort for every joint '
+                           '(needed for power)')
+        rows.append((msg.position, msg.velocity, msg.effort))
+        header_ns.append(stamp_to_ns(msg.header.stamp))
+        log_ns.append(log_time)
+    if len(rows) < 2:
+        raise BagError(f'{bag.path}: {topic} has {len(rows)} usable messages, need at least 2')
+    if skipped:
+        warnings.append(f'{topic}: skipped {skipped} messages with other joint names')
+    t_ns = clocks.choose(topic, header_ns, log_ns)
+    backwards = int(np.count_nonzero(np.diff(t_ns) < 0))
+    if backwards:
+        warnings.append(f'{topic}: time went backwards {backwards} times in arrival order '
+                        '(two publishers, or a restarted source?)')
+    order = np.argsort(t_ns, kind='stable')
+    keep = order[np.concatenate(([True], np.diff(t_ns[order]) > 0))]
+    if len(keep) < len(order):
+        warnings.append(f'{topic}: dropped {len(order) - len(keep)} messages with repeated '
+                        'time stamps')
+    position, velocity, effort = (np.array([rows[i][k] for i in keep], dtype=float)
+                                  for k in range(3))
+    finite = np.all(np.isfinite(position) & np.isfinite(velocity) & np.isfinite(effort), axis=1)
+    if not finite.all():
+        warnings.append(f'{topic}: dropped {np.count_nonzero(~finite)} messages with NaN or '
+                        'infinite values')
+    if np.count_nonzero(finite) < 2:
+        raise BagError(f'{bag.path}: {topic} has fewer than 2 finite messages')
+    return JointStates(t_ns[keep][finite], names, position[finite], velocity[finite],
+                       effort[finite])
+
+
+def read_odometry(bag: BagReader, topic: str, clocks: _Clocks) -> Odometry | None:
+    header_ns, log_ns, xy, heading = [], [], [], []
+    for log_time, msg in _read_topic(bag, topic):
+        pose = msg.pose.pose
+        header_ns.append(stamp_to_ns(msg.header.stamp))
+        log_ns.append(log_time)
+        xy.append((pose.position.x, pose.position.y))
+        heading.append(_yaw(pose.orientation))
+    if len(xy) < 2:
+        return None
+    t_ns = clocks.choose(topic, header_ns, log_ns)
+    order = np.argsort(t_ns, kind='stable')
+    keep = order[np.concatenate(([True], np.diff(t_ns[order]) > 0))]
+    return Odometry(t_ns[keep], np.array(xy, dtype=float)[keep],
+                    np.array(heading, dtype=float)[keep])
+
+
+def read_reference(bag: BagReader, topic: str, joint_names: tuple, clocks: _Clocks,
+                   warnings: list) -> TrajectoryReference | None:
+    messages = []   # (header stamp ns, log ns, [(offset ns, positions in joint-state order)])
+    for log_time, msg in _read_topic(bag, topic):
+        try:
+            columns = [list(msg.joint_names).index(name) for name in joint_names]
+        except ValueError:
+            continue
+        points = [(_duration_to_ns(p.time_from_start), np.asarray(p.positions)[columns])
+                  for p in msg.points if len(p.positions) == len(msg.joint_names)]
+        if points:
+            messages.append((stamp_to_ns(msg.header.stamp), log_time, points))
+    if not messages:
+        if bag.topics.get(topic):
+            warnings.append(f'{topic}: no trajectory for the joints {", ".join(joint_names)}; '
+                            'no reference or tracking error')
+        return None
+    starts = clocks.choose(topic, [m[0] for m in messages], [m[1] for m in messages])
+    order = np.argsort(starts, kind='stable')
+    knots, positions = [], []
+    for rank, index in enumerate(order):
+        start = starts[index]
+        superseded_at = starts[order[rank + 1]] if rank + 1 < len(order) else None
+        for offset, q in messages[index][2]:
+            t = start + offset
+            if superseded_at is not None and t >= superseded_at:
+                break
+            if knots and t <= knots[-1]:
+                continue
+            knots.append(t)
+            positions.append(q)
+    if len(knots) < 2:
+        return None
+    return TrajectoryReference(np.array(knots, dtype=np.int64), np.array(positions, dtype=float))
+
+
+def read_diagnostics(bag: BagReader, topic: str, clocks: _Clocks):
+    """(gait statuses, sim energy ledger or None, {C_T_KEY: 1/s, TOTAL_MASS_KEY: kg} as found)
+    from DiagnosticArrays."""
+    entries, constants = [], {}   # entries: (header ns, log ns, params, enabled)
+    ledger_rows, ledger_name = [], None   # rows: (header ns, log ns, *SIM_LEDGER_KEYS values)
+    for log_time, msg in _read_topic(bag, topic):
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            for key in (C_T_KEY, TOTAL_MASS_KEY):
+                value = _as_float(values.get(key, ''))
+                if value is not None and value > 0:
+                    constants[key] = value
+            integrals = [_as_float(values.get(key, '')) for key in SIM_LEDGER_KEYS]
+            if all(v is not None for v in integrals):
+                ledger_name = ledger_name or status.name
+                ledger_rows.append((stamp_to_ns(msg.header.stamp), log_time, *integrals))
+            if not all(k in values for k in GAIT_PARAMETER_KEYS):
+                continue
+            numbers = [_as_float(values[k]) for k in GAIT_PARAMETER_KEYS]
+            if any(v is None for v in numbers) or numbers[0] < 0:
+                continue
+            state = values.get(GAIT_STATE_KEY)
+            entries.append((stamp_to_ns(msg.header.stamp), log_time,
+                            SerpenoidParams(*numbers), ENABLED_STATES.get(state)))
+    statuses = ()
+    if entries:
+        t_ns = clocks.choose(topic, [e[0] for e in entries], [e[1] for e in entries])
+        statuses = tuple(sorted((GaitStatus(int(t), e[2], e[3]) for t, e in zip(t_ns, entries)),
+                                key=lambda s: s.t_ns))
+    ledger = None
+    if len(ledger_rows) >= 2:
+        header_ns, log_ns, *integrals = zip(*ledger_rows)
+        # A source of its own: the sim shares the topic with other nodes' statuses.
+        source = f'{topic} [{ledger_name}]'
+        t_ns = clocks.choose(source, header_ns, log_ns)
+        ledger = SimEnergyLedger(source, t_ns, *(np.array(v, dtype=float) for v in integrals))
+    return statuses, ledger, constants
+
+
+def _as_float(text: str) -> float | None:
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
+
+
+def read_series(bag: BagReader, *, joint_states_topic: str = interface.JOINT_STATES_TOPIC,
+                odom_topic: str = interface.ODOM_TOPIC,
+                trajectory_topic: str = interface.TRAJECTORY_TOPIC,
+                diagnostics_topic: str = interface.DIAGNOSTICS_TOPIC,
+                align_clocks: bool = False) -> BagSeries:
+    """Read the stack's topics from an open bag; BagError without joint states.
+
+    align_clocks: also shift header-stamped topics onto the joint-state clock
+    by their median receive-latency difference (publishers on machines with
+    unsynchronised clocks); see the module doc.
+    """
+    if joint_states_topic not in bag.topics:
+        present = ', '.join(sorted(bag.topics)) or 'none'
+        raise BagError(f'{bag.path}: no {joint_states_topic} in the bag (topics: {present})')
+    clocks = _Clocks()
+    warnings: list = []
+    joints = read_joint_states(bag, joint_states_topic, clocks, warnings)
+    odometry = read_odometry(bag, odom_topic, clocks)
+    reference = read_reference(bag, trajectory_topic, joints.names, clocks, warnings)
+    gait, ledger, constants = read_diagnostics(bag, diagnostics_topic, clocks)
+    offsets = {source: clocks.offset_ns(source, joint_states_topic) for source in clocks.bases}
+    shifts = {source: clocks.shift_ns(source, joint_states_topic, align_clocks)
+              for source in clocks.bases}
+    for source, offset in offsets.items():
+        if shifts[source]:
+            warnings.append(f'{source} is timed {offset * 1e-9:+.3f} s off the '
+                            f'{joint_states_topic} clock (median receive-time offsets); '
+                            'shifted onto it')
+    unshifted = [f'{source} {offset * 1e-9:+.3f} s' for source, offset in offsets.items()
+                 if abs(offset) > CLOCK_TOLERANCE_NS and not shifts[source]]
+    if unshifted:
+        warnings.append(f'receive latencies differ from {joint_states_topic}\'s (median): '
+                        f'{", ".join(unshifted)}; not shifted, the header stamps are taken as '
+                        'one clock (align_clocks / --align-clocks for publishers on machines '
+                        'with unsynchronised clocks)')
+    if odometry is not None and shifts.get(odom_topic):
+        odometry = odometry.shifted(shifts[odom_topic])
+    if reference is not None and shifts.get(trajectory_topic):
+        reference = reference.shifted(shifts[trajectory_topic])
+    if gait and shifts.get(diagnostics_topic):
+        gait = tuple(dataclasses.replace(g, t_ns=g.t_ns + shifts[diagnostics_topic])
+                     for g in gait)
+    if ledger is not None and shifts.get(ledger.source):
+        ledger = ledger.shifted(shifts[ledger.source])
+    return BagSeries(joints, odometry, reference, gait, constants.get(C_T_KEY),
+                     constants.get(TOTAL_MASS_KEY), ledger, dict(clocks.bases),
+                     {source: offset * 1e-9 for source, offset in offsets.items()},
+                     {source: shift * 1e-9 for source, shift in shifts.items()},
+                     align_clocks, tuple(warnings))

@@ -1,0 +1,265 @@
+"""The latest joint trajectory, sampled at the control rate, with stale-input hold.
+
+ROS-free. The sim node (and any controller that takes
+``trajectory_msgs/JointTrajectory``) hands each received trajectory to
+:meth:`TrajectoryBuffer.accept` and asks :meth:`TrajectoryBuffer.sample` for
+the servo reference at each control instant. All times are seconds on the
+controller's own timeline (the sim's physics time).
+
+Semantics (the shared interface in ``snake_description.interface``):
+  * joint names may come in any order; every joint of the robot must be there;
+  * a trajectory starts at its stamp, or at its receipt if the stamp is zero
+    (as joint_trajectory_controller does); a new one replaces the old from its
+    first point on, earlier points of the old one stay;
+  * between two points that both carry velocities, cubic Hermite
+    interpolation (position and velocity continuous, as
+    joint_trajectory_controller does), so a gap left by lost messages follows
+    the motion instead of cutting its chord; otherwise linear, a point without
+    velocities getting the slope of the positions; before the first point the
+    first is used; if the first point lies after the start and the current pose
+    is known, the trajectory starts from that pose;
+  * after the last point the last position is held with zero velocity (``ended``);
+  * no trajectory received within ``timeout_s`` (``stale``), none received yet
+    (``no_input``), disabled (``disabled``) or emergency-stopped (``estop``): the
+    reference holds the measured pose at the moment the hold began, zero velocity;
+  * the emergency stop latches until :meth:`set_enabled` (True); enabling again
+    drops the old trajectory, so only fresh input moves the robot.
+"""
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from typing import Sequence
+
+import numpy as np
+
+
+class TrajectoryError(ValueError):
+    """A trajectory that cannot be used; the message says why."""
+
+
+class ReferenceStatus(enum.Enum):
+    TRACKING = 'tracking'
+    ENDED = 'ended'          # past the last point: holding it
+    NO_INPUT = 'no_input'    # nothing received yet
+    STALE = 'stale'          # nothing received within the timeout
+    DISABLED = 'disabled'
+    ESTOP = 'estop'
+
+    @property
+    def holds_pose(self) -> bool:
+        """True when the reference is the pose held at the start of the hold."""
+        return self not in (ReferenceStatus.TRACKING, ReferenceStatus.ENDED)
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceSample:
+    """Servo references at the requested times: q rad, dq rad/s, shape (k, n_joints)."""
+    q: np.ndarray
+    dq: np.ndarray
+    status: ReferenceStatus   # at the last requested time
+
+
+@dataclasses.dataclass(frozen=True)
+class _Points:
+    times: np.ndarray        # s, absolute, strictly increasing, (P,)
+    positions: np.ndarray    # rad, (P, n)
+    velocities: np.ndarray   # rad/s, (P, n)
+    given: np.ndarray        # bool (P,): velocities came with the point (not a slope)
+
+
+class TrajectoryBuffer:
+    """joint_names: the robot's joints in its own order (tail to head).
+    timeout_s: s of controller time without a new trajectory before ``stale``.
+    position_limit: rad, symmetric; points beyond it are clipped and counted.
+    """
+
+    def __init__(self, joint_names: Sequence[str], *, timeout_s: float,
+                 position_limit: float = math.inf):
+        if not (math.isfinite(timeout_s) and timeout_s > 0):
+            raise ValueError(f'timeout_s must be a positive finite number, got {timeout_s!r}')
+        self.joint_names = tuple(joint_names)
+        self.timeout_s = float(timeout_s)
+        self.position_limit = float(position_limit)
+        self._index = {name: k for k, name in enumerate(self.joint_names)}
+        self._points: _Points | None = None
+        self._last_received: float | None = None
+        self._enabled = True
+        self._estopped = False
+        self._hold: np.ndarray | None = None
+        self.status = ReferenceStatus.NO_INPUT
+        # counters for diagnostics
+        self.accepted = 0
+        self.rejected = 0
+        self.last_error = ''
+        self.stale_events = 0
+        self.clipped_points = 0
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def enabled(self) -> bool:
+        return self._enabled and not self._estopped
+
+    def set_enabled(self, on: bool) -> None:
+        """Follow trajectories (True, also clears an emergency stop) or hold (False)."""
+        if on and not self.enabled:
+            self._points = None
+            self._last_received = None
+        self._enabled = bool(on)
+        if on:
+            self._estopped = False
+
+    def emergency_stop(self) -> None:
+        """Hold the pose now and ignore trajectories until enabled again."""
+        self._estopped = True
+        self._points = None
+
+    def accept(self, received_s: float, joint_names: Sequence[str], time_from_start,
+               positions, velocities=None, *, start_s: float | None = None,
+               current_positions=None) -> None:
+        """Take a trajectory received at ``received_s`` (s, controller time).
+
+        time_from_start: s (P,); positions rad (P, m) in the order of
+        ``joint_names``; velocities rad/s (P, m), or None / NaN where absent;
+        start_s: s, the trajectory's start (None: at receipt); current_positions
+        rad (n,) in the robot's order, used when the first point lies ahead.
+        Raises :class:`TrajectoryError` (and counts it) if the trajectory is unusable.
+        """
+        try:
+            points = self._validated(received_s if start_s is None else start_s, joint_names,
+                                     time_from_start, positions, velocities, current_positions)
+        except TrajectoryError as exc:
+            self.rejected += 1
+            self.last_error = str(exc)
+            raise
+        self.accepted += 1
+        if not self.enabled:
+            return
+        self._last_received = float(received_s)
+        old = self._points
+        if old is not None:
+            keep = old.times < points.times[0]
+            points = _Points(*(np.concatenate((getattr(old, f.name)[keep],
+                                               getattr(points, f.name)))
+                               for f in dataclasses.fields(_Points)))
+        self._points = points
+
+    def _validated(self, start_s, joint_names, time_from_start, positions, velocities,
+                   current_positions) -> _Points:
+        names = list(joint_names)
+        missing = [n for n in self.joint_names if n not in names]
+        unknown = [n for n in names if n not in self._index]
+        if missing or unknown or len(set(names)) != len(names):
+            raise TrajectoryError(f'joint names must be each of {list(self.joint_names)} once; '
+                                  f'missing {missing}, unknown {unknown}, got {names}')
+        times = np.asarray(time_from_start, dtype=float).reshape(-1)
+        if len(times) == 0:
+            raise TrajectoryError('trajectory has no points')
+        try:
+            q = np.asarray(positions, dtype=float).reshape(len(times), len(names))
+        except ValueError:
+            raise TrajectoryError(f'each of the {len(times)} points needs {len(names)} '
+                                  'positions') from None
+        if velocities is None:
+            dq = np.full_like(q, math.nan)
+        else:
+            try:
+                dq = np.asarray(velocities, dtype=float).reshape(q.shape)
+            except ValueError:
+                raise TrajectoryError(f'each point needs {len(names)} velocities or none') from None
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(q))):
+            raise TrajectoryError('non-finite time or position in trajectory')
+        if times[0] < 0 or np.any(np.diff(times) <= 0):
+            raise TrajectoryError('time_from_start must be >= 0 and strictly increasing')
+        order = [names.index(n) for n in self.joint_names]
+        q, dq = q[:, order], dq[:, order]
+        beyond = np.abs(q) > self.position_limit
+        if np.any(beyond):
+            self.clipped_points += int(np.any(beyond, axis=1).sum())
+            q = np.clip(q, -self.position_limit, self.position_limit)
+        times = start_s + times
+        if times[0] > start_s and current_positions is not None:
+            times = np.concatenate(([start_s], times))
+            q = np.vstack((np.asarray(current_positions, dtype=float), q))
+            dq = np.vstack((np.zeros(self.n_joints), dq))
+        missing_dq = ~np.isfinite(dq)
+        if np.any(missing_dq):
+            slope = np.gradient(q, times, axis=0) if len(times) > 1 else np.zeros_like(q)
+            dq = np.where(missing_dq, slope, dq)
+        return _Points(times, q, dq, ~np.any(missing_dq, axis=1))
+
+    def sample(self, times, current_positions) -> ReferenceSample:
+        """References at ``times`` (s, increasing, shape (k,)).
+
+        current_positions: rad (n,), the measured pose, captured as the hold
+        pose when a hold begins.
+        """
+        times = np.asarray(times, dtype=float).reshape(-1)
+        k, n = len(times), self.n_joints
+        status = np.full(k, ReferenceStatus.TRACKING, dtype=object)
+        q, dq = np.zeros((k, n)), np.zeros((k, n))
+        points = self._points
+        if self._estopped:
+            status[:] = ReferenceStatus.ESTOP
+        elif not self._enabled:
+            status[:] = ReferenceStatus.DISABLED
+        elif points is None:
+            status[:] = ReferenceStatus.NO_INPUT
+        else:
+            points = self._points = _drop_before(points, times[0]) if k else points
+            fresh = times <= self._last_received + self.timeout_s
+            ended = fresh & (times > points.times[-1])
+            status[~fresh] = ReferenceStatus.STALE
+            status[ended] = ReferenceStatus.ENDED
+            q[fresh], dq[fresh] = _interpolate(points, times[fresh])
+            dq[ended] = 0.0
+        holding = np.array([s.holds_pose for s in status], dtype=bool)
+        if np.any(holding):
+            if self._hold is None:
+                self._hold = np.asarray(current_positions, dtype=float).copy()
+            q[holding], dq[holding] = self._hold, 0.0
+        if k and not status[-1].holds_pose:
+            self._hold = None
+        if k:
+            new = status[-1]
+            if new is ReferenceStatus.STALE and self.status is not ReferenceStatus.STALE:
+                self.stale_events += 1
+            self.status = new
+        return ReferenceSample(q, dq, self.status)
+
+
+def _drop_before(points: _Points, t: float) -> _Points:
+    """The points still needed from time t on (the last one at or before t stays)."""
+    first = int(np.searchsorted(points.times, t, side='right')) - 1
+    if first <= 0:
+        return points
+    return _Points(*(getattr(points, f.name)[first:] for f in dataclasses.fields(_Points)))
+
+
+def _interpolate(points: _Points, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities at ``times``, clamped at both ends (see the module doc).
+
+    Cubic Hermite basis written out (scipy's CubicHermiteSpline would be built
+    anew for every batch of a few samples).
+    """
+    if len(points.times) == 1:
+        return (np.repeat(points.positions, len(times), axis=0),
+                np.repeat(points.velocities, len(times), axis=0))
+    i = np.clip(np.searchsorted(points.times, times, side='right') - 1, 0, len(points.times) - 2)
+    h = (points.times[i + 1] - points.times[i])[:, None]
+    u = np.clip((times[:, None] - points.times[i][:, None]) / h, 0.0, 1.0)
+    q0, q1 = points.positions[i], points.positions[i + 1]
+    v0, v1 = points.velocities[i], points.velocities[i + 1]
+    linear_q = q0 + u * (q1 - q0)
+    linear_dq = v0 + u * (v1 - v0)
+    u2, u3 = u * u, u * u * u
+    hermite_q = ((2 * u3 - 3 * u2 + 1) * q0 + (u3 - 2 * u2 + u) * h * v0
+                 + (-2 * u3 + 3 * u2) * q1 + (u3 - u2) * h * v1)
+    hermite_dq = ((6 * u2 - 6 * u) * (q0 - q1) / h + (3 * u2 - 4 * u + 1) * v0
+                  + (3 * u2 - 2 * u) * v1)
+    cubic = (points.given[i] & points.given[i + 1])[:, None]
+    return np.where(cubic, hermite_q, linear_q), np.where(cubic, hermite_dq, linear_dq)

@@ -1,0 +1,156 @@
+"""sim_node as a separate process: the robot's ROS interface, driven from a test node."""
+import time
+
+import numpy as np
+import pytest
+
+from snake_description import interface
+from snake_description.description import load_description
+
+pytest.importorskip('rclpy')
+from builtin_interfaces.msg import Duration  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+ROBOT = load_description()
+NAMES = list(ROBOT.joint_names)
+STATUS = 'snake_sim: sim_node'
+
+
+def go_to(pose, seconds: float) -> JointTrajectory:
+    """One point, zero stamp: reach ``pose`` (rad) ``seconds`` after receipt."""
+    point = JointTrajectoryPoint(positions=[float(v) for v in pose],
+                                 time_from_start=Duration(sec=int(seconds),
+                                                          nanosec=int(seconds % 1 * 1e9)))
+    return JointTrajectory(joint_names=list(reversed(NAMES)), points=[point])
+
+
+def sim_status(messages):
+    """Key values and level of the newest sim status, or (None, None)."""
+    for msg in reversed(messages):
+        for status in msg.status:
+            if status.name == STATUS:
+                return {kv.key: kv.value for kv in status.values}, status.level
+    return None, None
+
+
+@pytest.fixture
+def sim(launch_node):
+    process = launch_node('snake_sim', 'sim_node', params={
+        'command_timeout_s': 0.4, 'diagnostics_rate_hz': 5.0})
+    process.wait_for_output(r'sim_node: 9 links', timeout=30)
+    return process
+
+
+@pytest.mark.slow
+def test_follows_a_trajectory_then_holds_its_pose_when_input_stops(sim, ros_node):
+    states = ros_node.collect(JointState, interface.JOINT_STATES_TOPIC)
+    odometry = ros_node.collect(Odometry, interface.ODOM_TOPIC)
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+    publisher = ros_node.create_publisher(JointTrajectory, interface.TRAJECTORY_TOPIC, 10)
+    assert ros_node.wait_for_match(publisher, 20)
+    assert ros_node.spin_until(lambda: len(states) > 5, 20), 'no /joint_states'
+    assert sim_status(diagnostics)[0] is not None or ros_node.spin_until(
+        lambda: sim_status(diagnostics)[0] is not None, 10)
+    assert sim_status(diagnostics)[0]['state'] == 'no_input'
+
+    target = np.linspace(0.3, -0.3, len(NAMES))          # tail to head
+    published = []
+
+    def keep_commanding():
+        publisher.publish(go_to(list(reversed(target)), 0.3))   # names are reversed too
+        published.append(1)
+        return False
+
+    timer = ros_node.create_timer(0.1, keep_commanding)
+    reached = ros_node.spin_until(
+        lambda: np.max(np.abs(np.array(states[-1].position) - target)) < 0.02, 15)
+    ros_node.destroy_timer(timer)
+    assert reached, f'joints at {states[-1].position}, asked for {target}'
+
+    latest = states[-1]
+    assert list(latest.name) == NAMES
+    assert len(latest.velocity) == len(latest.effort) == len(NAMES)
+    stamps = [s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states]
+    assert np.all(np.diff(stamps) > 0)
+    assert np.median(np.diff(stamps)) == pytest.approx(0.01, rel=1e-3)  # 100 Hz of sim time
+    assert any(np.max(np.abs(s.effort)) > 0.01 for s in states), 'servos never pushed'
+    assert odometry and odometry[-1].header.frame_id == interface.ODOM_FRAME
+    assert odometry[-1].child_frame_id == interface.BASE_FRAME
+
+    # No more input: stale after command_timeout_s, reported, pose held.
+    assert ros_node.spin_until(lambda: (sim_status(diagnostics)[0] or {}).get('state')
+                               == 'stale', 10), sim_status(diagnostics)
+    values, level = sim_status(diagnostics)
+    assert level == DiagnosticStatus.WARN and int(values['stale_events']) >= 1
+    held = np.array(states[-1].position)
+    count = len(states)
+    assert ros_node.spin_until(lambda: len(states) > count + 30, 10)
+    np.testing.assert_allclose(states[-1].position, held, atol=5e-3)
+    np.testing.assert_allclose(held, target, atol=0.03)
+    assert float(values['real_time_factor']) == pytest.approx(1.0, abs=0.15)
+    assert 0.0 < float(values['physics_load']) < 1.0
+
+
+@pytest.mark.slow
+def test_emergency_stop_latches_until_enable(sim, ros_node):
+    states = ros_node.collect(JointState, interface.JOINT_STATES_TOPIC)
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+    publisher = ros_node.create_publisher(JointTrajectory, interface.TRAJECTORY_TOPIC, 10)
+    answer = ros_node.call(Trigger, '/sim_node/emergency_stop', Trigger.Request(), 20)
+    assert answer.success and 'latched' in answer.message
+    assert ros_node.spin_until(
+        lambda: sim_status(diagnostics)[1] == DiagnosticStatus.ERROR, 10)
+    assert sim_status(diagnostics)[0]['state'] == 'estop'
+
+    assert ros_node.wait_for_match(publisher, 10)
+    publisher.publish(go_to([0.5] * len(NAMES), 0.1))
+    count = len(states)
+    assert ros_node.spin_until(lambda: len(states) > count + 50, 10)
+    assert np.max(np.abs(states[-1].position)) < 1e-3, 'moved while stopped'
+
+    assert ros_node.call(SetBool, '/sim_node/enable', SetBool.Request(data=True)).success
+    publisher.publish(go_to([0.5] * len(NAMES), 0.1))
+    assert ros_node.spin_until(lambda: min(states[-1].position) > 0.4, 10), \
+        states[-1].position
+
+
+@pytest.mark.slow
+def test_publishes_clock_faster_than_real_time(launch_node, ros_node):
+    """/clock runs at the real-time factor the node reports (asked: 3; a loaded
+    machine may give less, and the diagnostics must say so)."""
+    process = launch_node('snake_sim', 'sim_node', params={
+        'publish_clock': True, 'real_time_factor': 3.0, 'links': 4, 'publish_rate_hz': 50,
+        'diagnostics_rate_hz': 2.0})
+    process.wait_for_output(r'sim_node: 4 links .* publishing /clock', timeout=30)
+    clocks = ros_node.collect(Clock, '/clock')
+    states = ros_node.collect(JointState, interface.JOINT_STATES_TOPIC)
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+    assert ros_node.spin_until(lambda: len(clocks) > 10, 20)
+    first, wall = clocks[-1].clock, time.monotonic()
+    seen = len(diagnostics)
+    assert ros_node.spin_until(lambda: time.monotonic() - wall > 3.0, 5) is True
+    assert ros_node.spin_until(lambda: len(diagnostics) > seen + 1, 5)
+    last = clocks[-1].clock
+    simulated = (last.sec - first.sec) + (last.nanosec - first.nanosec) * 1e-9
+    rate = simulated / (time.monotonic() - wall)
+    values, _ = sim_status(diagnostics)
+    assert rate > 1.0, 'not faster than real time'
+    assert rate == pytest.approx(float(values['real_time_factor']), rel=0.2)
+    assert values['real_time_factor_target'] == '3'
+    assert len(states[-1].name) == 3
+    assert states[-1].header.stamp.sec < 1000, 'with /clock the stamps are sim time from 0'
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'publish_rate_hz': 300.0}, 'must divide'),
+    ({'surface': 'ice'}, 'surfaces.ice'),
+])
+def test_bad_parameters_exit_with_code_2(launch_node, params, message):
+    process = launch_node('snake_sim', 'sim_node', params=params)
+    assert process.wait_exit(30) == 2
+    assert message in process.output()
