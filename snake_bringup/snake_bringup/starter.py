@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 from snake_bringup import stacks
-from snake_sim.bags.cli import nan_to_none, positive_number
+from snake_sim.cli_types import nan_to_none, positive_number
 
 DEFAULT_DOMAIN_ID = 37
 DEFAULT_DEMO_DURATION_S = 20.0

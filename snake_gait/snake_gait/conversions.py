@@ -69,8 +69,10 @@ def status_to_diagnostics(name: str, hardware_id: str, level: bytes, message: st
 
 
 def _format_value(value) -> str:
+    # repr: the shortest text that reads back as the same float, so cumulative
+    # figures (energies integrated over an hour) keep their resolution.
     if isinstance(value, float):
-        return f'{value:.6g}'
+        return repr(value)
     return str(value)
 
 

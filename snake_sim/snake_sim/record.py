@@ -35,7 +35,7 @@ from rclpy.utilities import remove_ros_args
 from snake_description import interface
 
 from .bags import STORAGES, BagError, BagWriter, make_qos, recording_qos, subscription_matches
-from .bags.cli import absolute_topic, positive_number
+from .cli_types import absolute_topic, positive_number
 
 # The stack's topics and the energy monitor's figures (snake_description.interface).
 DEFAULT_TOPICS = (interface.TRAJECTORY_TOPIC, interface.JOINT_STATES_TOPIC,

@@ -17,8 +17,8 @@ import json
 import sys
 
 from .bags import BagError
-from .bags.cli import positive_number
 from .bags.report import analyse, default_output_dir, write_report
+from .cli_types import positive_number
 
 TABLE_COLUMNS = (  # (JSON key, heading, format)
     ('index', '#', '{:d}'), ('start_s', 'start s', '{:.1f}'), ('end_s', 'end s', '{:.1f}'),

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import numpy as np
 from snake_description.description import DescriptionError, load_description
 from snake_gait.core import PAPER_EFFICIENT_GAIT, SerpenoidParams
 
+from .cli_types import finite_number, nan_to_none, positive_number
 from .core.friction import FRICTION_KINDS, FrictionModel
 from .core.model import SnakeModel
 from .core.rollout import INTEGRATORS, MODES, simulate
@@ -48,51 +48,33 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _positive(kind):
-    def parse(text):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
-        return value
-    return parse
-
-
-def _finite(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'must be finite, got {text}')
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog='simulate', description='Simulate the planar snake on a serpenoid gait and '
                 'report speed, power and energy figures (SI units).')
     p.add_argument('--links', type=int, help='number of links n >= 2 (default: description)')
-    p.add_argument('--link-length', type=_positive(float), metavar='L', help='m (default: description)')
-    p.add_argument('--link-mass', type=_positive(float), metavar='M', help='kg (default: description)')
+    p.add_argument('--link-length', type=positive_number, metavar='L', help='m (default: description)')
+    p.add_argument('--link-mass', type=positive_number, metavar='M', help='kg (default: description)')
     p.add_argument('--surface', help='surface name from the description (default: its default)')
-    p.add_argument('--ct', type=_positive(float), metavar='C_T', help='1/s, tangential viscous coefficient')
-    p.add_argument('--cn', type=_positive(float), metavar='C_N', help='1/s, normal viscous coefficient')
-    p.add_argument('--mu-t', type=_positive(float), help='tangential Coulomb coefficient')
-    p.add_argument('--mu-n', type=_positive(float), help='normal Coulomb coefficient')
-    p.add_argument('--alpha', type=_finite, default=PAPER_EFFICIENT_GAIT.alpha, help='rad (default 0.7)')
-    p.add_argument('--beta', type=_finite, default=PAPER_EFFICIENT_GAIT.beta, help='rad (default 0.8)')
-    p.add_argument('--gamma', type=_finite, default=PAPER_EFFICIENT_GAIT.gamma, help='rad (default 0)')
-    p.add_argument('--omega', type=_finite, default=PAPER_EFFICIENT_GAIT.omega, help='rad/s (default 3.0)')
-    p.add_argument('--duration', type=_positive(float), default=20.0, metavar='T', help='s (default 20)')
-    p.add_argument('--dt', type=_positive(float), default=1e-3, help='s, fixed step / sample interval')
+    p.add_argument('--ct', type=positive_number, metavar='C_T', help='1/s, tangential viscous coefficient')
+    p.add_argument('--cn', type=positive_number, metavar='C_N', help='1/s, normal viscous coefficient')
+    p.add_argument('--mu-t', type=positive_number, help='tangential Coulomb coefficient')
+    p.add_argument('--mu-n', type=positive_number, help='normal Coulomb coefficient')
+    p.add_argument('--alpha', type=finite_number, default=PAPER_EFFICIENT_GAIT.alpha,
+                   help='rad (default 0.7)')
+    p.add_argument('--beta', type=finite_number, default=PAPER_EFFICIENT_GAIT.beta,
+                   help='rad (default 0.8)')
+    p.add_argument('--gamma', type=finite_number, default=PAPER_EFFICIENT_GAIT.gamma,
+                   help='rad (default 0)')
+    p.add_argument('--omega', type=finite_number, default=PAPER_EFFICIENT_GAIT.omega,
+                   help='rad/s (default 3.0)')
+    p.add_argument('--duration', type=positive_number, default=20.0, metavar='T', help='s (default 20)')
+    p.add_argument('--dt', type=positive_number, default=1e-3, help='s, fixed step / sample interval')
     p.add_argument('--mode', choices=MODES, default='kinematic')
     p.add_argument('--friction', choices=FRICTION_KINDS, default='viscous')
     p.add_argument('--paper-torque', action='store_true',
                    help="use the paper's printed friction torque C_N m L^2/3 (default: m L^2/12)")
     p.add_argument('--integrator', choices=INTEGRATORS, default='fixed')
-    p.add_argument('--skip-periods', type=_positive(float), default=2.0,
+    p.add_argument('--skip-periods', type=positive_number, default=2.0,
                    help='transient gait periods skipped before averaging (>= 2)')
     p.add_argument('--trajectory', type=Path, metavar='FILE', help='write the time series (.npz or .csv)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -120,12 +102,6 @@ def _setup(args):
     except (DescriptionError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     return description, params, friction
-
-
-def _json_value(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def write_trajectory(path: Path, trajectory: dict) -> None:
@@ -169,7 +145,7 @@ def main(argv=None) -> int:
     if args.trajectory is not None:
         write_trajectory(args.trajectory, result.trajectory)
     if args.json:
-        print(json.dumps({key: _json_value(figures[key]) for key in JSON_KEYS}))
+        print(json.dumps({key: nan_to_none(figures[key]) for key in JSON_KEYS}))
     else:
         for key in JSON_KEYS:
             value = figures[key]

@@ -28,7 +28,7 @@ import yaml
 
 from snake_description.description import DescriptionError, load_description
 
-from .simulate import _positive  # one parser for positive numbers in both CLIs
+from .cli_types import positive_number
 from .study_core import output, studies
 from .study_core.cache import DEFAULT_CACHE_DIR, NullCache, ResultCache
 from .study_core.cases import RolloutCase
@@ -66,12 +66,12 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument('--workers', type=int, help='local processes (default: all cores)')
     common.add_argument('--quiet', action='store_true', help='no progress bars')
     common.add_argument('--links', type=int, help='number of links n (default per subcommand)')
-    common.add_argument('--link-length', type=_positive(float), help='m')
-    common.add_argument('--link-mass', type=_positive(float), help='kg')
-    common.add_argument('--ct', type=_positive(float), help='C_T, 1/s')
-    common.add_argument('--cn', type=_positive(float), help='C_N, 1/s')
+    common.add_argument('--link-length', type=positive_number, help='m')
+    common.add_argument('--link-mass', type=positive_number, help='kg')
+    common.add_argument('--ct', type=positive_number, help='C_T, 1/s')
+    common.add_argument('--cn', type=positive_number, help='C_N, 1/s')
     common.add_argument('--mode', choices=('servo', 'kinematic'), default='servo')
-    common.add_argument('--dt', type=_positive(float), default=1e-3, help='s, fixed step')
+    common.add_argument('--dt', type=positive_number, default=1e-3, help='s, fixed step')
     common.add_argument('--periods', type=int, default=2, help='whole periods averaged')
     parser = _Parser(prog='study', description=__doc__.split('\n')[0])
     sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
@@ -81,10 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     f5 = sub.add_parser('figure5', parents=[common], help='optimal alpha vs C_T/C_N, beta vs n')
     f5.add_argument('--ratios', type=_list(float), default=[0.02, 0.05, 0.1, 0.2, 0.5])
     f5.add_argument('--link-counts', type=_list(int), default=[4, 6, 8, 12, 16])
-    f5.add_argument('--omega', type=_positive(float), default=2.0, help='rad/s of the shape search')
+    f5.add_argument('--omega', type=positive_number, default=2.0, help='rad/s of the shape search')
     sub.add_parser('figure6', parents=[common], help='efficient vs badly tuned circular gait')
     opt = sub.add_parser('optimize', parents=[common], help='least-power gait at a speed')
-    opt.add_argument('--speed', type=_positive(float), required=True, help='m/s target mean speed')
+    opt.add_argument('--speed', type=positive_number, required=True, help='m/s target mean speed')
     opt.add_argument('--objective', choices=OBJECTIVES, default='power')
     opt.add_argument('--json', action='store_true', help='print one JSON object')
     gm = sub.add_parser('gait-map', parents=[common], help='regenerate the gait map file')

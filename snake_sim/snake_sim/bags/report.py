@@ -27,8 +27,8 @@ import numpy as np
 from snake_description import load_description
 from snake_gait.core.energy import EnergyFigures, detect_period, energy_figures
 
+from ..cli_types import nan_to_none
 from . import plots
-from .cli import nan_to_none
 from .reader import BagError, BagReader
 from .segments import Segment, segments_from_gait_status, segments_from_motion
 from .series import BagSeries, read_series
