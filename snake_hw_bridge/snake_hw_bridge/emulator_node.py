@@ -5,6 +5,8 @@ logs every module state change as one line (``module 3 watchdog stop``,
 ``module 3 e-stop``, ``module 3 enabled``, ``module 3 fault OVERCURRENT``)
 and publishes each module's state on ``/diagnostics`` as
 ``module_emulator: module <n>``. Faults are injected by parameter, also at run time.
+``body_model`` chooses what the joints are: per-module servos (default) or the
+joints of one simulated snake (``dynamics``, hardware-in-the-loop; needs snake_sim).
 """
 from __future__ import annotations
 
@@ -15,8 +17,14 @@ from snake_description.description import load_description
 
 from . import conversions, parameters
 from .core import protocol as proto
-from .core.emulator import EmulatorCore, FaultInjection
-from .core.servo_model import ServoParams
+from .core.emulator import (
+    BODY_MODELS,
+    DEFAULT_PHYSICS_RATE_HZ,
+    PHYSICS_RATE_RANGE_HZ,
+    EmulatorCore,
+    FaultInjection,
+    make_body,
+)
 from .parameters import ParameterSpec, node_ids
 from .runtime import CoreNode, run
 
@@ -38,8 +46,16 @@ EMULATOR_PARAMETERS = [
                   's without a host heartbeat before a module stops itself (the firmware\'s '
                   'is 0.1 s; lengthen only for a loaded test machine)', read_only=True,
                   minimum=0.01, maximum=10.0),
-    ParameterSpec('load_damping', 0.05, 'N*m*s/rad, viscous load on each servo',
+    ParameterSpec('load_damping', 0.05, 'N*m*s/rad, viscous load on each servo (servo body)',
                   read_only=True, minimum=0.0, maximum=100.0),
+    ParameterSpec('body_model', BODY_MODELS[0],
+                  f'{" or ".join(BODY_MODELS)}: each module a servo on a fixed load, or the '
+                  'joints of one simulated snake (snake_sim, hardware-in-the-loop)', read_only=True),
+    ParameterSpec('surface', '', "dynamics body: surface name from the description, '' = its "
+                  'default', read_only=True),
+    ParameterSpec('physics_rate_hz', DEFAULT_PHYSICS_RATE_HZ,
+                  'Hz, dynamics body: fixed physics steps per second', read_only=True,
+                  minimum=PHYSICS_RATE_RANGE_HZ[0], maximum=PHYSICS_RATE_RANGE_HZ[1]),
     ParameterSpec('diagnostics_period_s', 0.5, 's between /diagnostics messages',
                   read_only=True, minimum=0.05, maximum=60.0),
 ]
@@ -66,8 +82,10 @@ class EmulatorNode(CoreNode):
         specs, values, self.config = parameters.declare_with_bus(
             self, self.description, 'vcan0', EMULATOR_PARAMETERS)
         faults = faults_from(values)
-        servo = ServoParams.from_description(self.description, damping=values['load_damping'])
-        self.core = EmulatorCore.open(self.config, self.description, faults, servo=servo,
+        body = make_body(values['body_model'], self.description, surface=values['surface'],
+                         load_damping=values['load_damping'],
+                         physics_rate_hz=values['physics_rate_hz'])
+        self.core = EmulatorCore.open(self.config, self.description, faults, body=body,
                                       watchdog_timeout_s=values['watchdog_timeout_s'])
         parameters.on_change(self, specs, lambda v: faults_from(v).check(self.core.node_ids),
                              self._apply_parameters)
@@ -79,6 +97,7 @@ class EmulatorNode(CoreNode):
             f'module_emulator: {len(self.core.node_ids)} modules (nodes '
             f'{list(self.core.node_ids)}) on {self.config.interface} {self.config.channel}; '
             f'faults: {self._describe(faults)}')
+        self.get_logger().info(f'body model {body.summary}')
 
     @staticmethod
     def _describe(faults: FaultInjection) -> str:

@@ -1,8 +1,8 @@
 """The nine modules' firmware, emulated on the far side of a CAN bus (ROS-free).
 
 Listens like the real modules (same DBC): SETPOINT frames are stored, SYNC
-applies them to the servo model (:mod:`.servo_model`) and is answered at once
-by each servo module's FEEDBACK; STATUS goes out every STATUS_PERIOD_S. The
+applies them to the body model and is answered at once by each servo module's
+FEEDBACK; STATUS goes out every STATUS_PERIOD_S. The
 firmware watchdog stops an enabled module that has not seen a host heartbeat
 for FIRMWARE_WATCHDOG_TIMEOUT_S; ESTOP brakes and latches until ENABLE.
 
@@ -11,6 +11,11 @@ Frames are handled on the Notifier thread (the reply latency is the point);
 a timer. A lock keeps the two apart. Faults are injected with
 :class:`FaultInjection`. Every state change is queued in ``events`` as text
 (``module 3 watchdog stop``, ``module 3 e-stop``, ...) for the node to log.
+
+The body model (:func:`make_body`) is what the joints are: ``'servo'``, each
+module a PD servo on a fixed load (:class:`.servo_model.ServoBank`, the
+default), or ``'dynamics'``, all of them the joints of one simulated snake
+(:class:`.dynamics_body.DynamicsBody`, needs snake_sim, imported only then).
 """
 from __future__ import annotations
 
@@ -27,7 +32,7 @@ import can
 from . import protocol as proto
 from .canbus import BusConfig, BusHealth, ClosedOnExit, open_bus, send_without_blocking
 from .diagnostics import DiagnosticItem, Level, item
-from .servo_model import Drive, ServoBank, ServoParams
+from .servo_model import Drive, JointBody, ServoBank, ServoParams
 
 UNUSED_ID_BASE = 0x1F0     # + node id: ids the DBC leaves free (corrupted-frame fault)
 NOMINAL_BUS_VOLTAGE_V = 24.0
@@ -35,6 +40,31 @@ AMBIENT_TEMPERATURE_C = 30.0
 TEMPERATURE_PER_TORQUE_C = 2.0   # degC per N*m, a crude copper-loss stand-in
 FAULTED_STATUS = {proto.FaultCode.OVERTEMPERATURE: ('temperature', 95.0),
                   proto.FaultCode.UNDERVOLTAGE: ('bus_voltage', 9.0)}
+BODY_MODELS = ('servo', 'dynamics')
+DEFAULT_PHYSICS_RATE_HZ = 1000.0                 # Hz, the dynamics body's fixed step rate
+PHYSICS_RATE_RANGE_HZ = (100.0, 5000.0)          # Hz; above, one core cannot keep up
+
+
+def make_body(model: str, description, *, surface: str | None = None,
+              load_damping: float = 0.05,
+              physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ) -> JointBody:
+    """The emulated joints: ``'servo'`` (each on a fixed load with ``load_damping``
+    N*m*s/rad) or ``'dynamics'`` (one simulated snake on the description's surface
+    ``surface``, None or '' = its default, stepped at ``physics_rate_hz`` Hz)."""
+    if model == 'servo':
+        return ServoBank(description.n_joints,
+                         ServoParams.from_description(description, damping=load_damping))
+    if model != 'dynamics':
+        raise ValueError(f'body_model must be one of {", ".join(BODY_MODELS)}, got {model!r}')
+    low, high = PHYSICS_RATE_RANGE_HZ
+    if not (isinstance(physics_rate_hz, (int, float)) and low <= physics_rate_hz <= high):
+        raise ValueError(f'physics_rate_hz must be in [{low:g}, {high:g}] Hz, '
+                         f'got {physics_rate_hz!r}')
+    try:
+        from .dynamics_body import DynamicsBody  # snake_sim: only for this body
+    except ImportError as exc:
+        raise ValueError(f"body_model 'dynamics' needs snake_sim: {exc}") from exc
+    return DynamicsBody.from_description(description, surface, physics_rate_hz=physics_rate_hz)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,19 +111,29 @@ class EmulatorCore(ClosedOnExit):
 
     clock: monotonic seconds; injected so tests can control the watchdog.
     watchdog_timeout_s: the firmware's; only tests on a loaded machine lengthen it.
+    body: the joints (a JointBody, see :func:`make_body`); default a ServoBank
+    with ``servo`` (default from the description). Kept as ``servos``.
     """
 
     def __init__(self, bus: can.BusABC, description, faults: FaultInjection | None = None,
                  clock=time.monotonic, servo: ServoParams | None = None,
-                 watchdog_timeout_s: float = proto.FIRMWARE_WATCHDOG_TIMEOUT_S):
+                 watchdog_timeout_s: float = proto.FIRMWARE_WATCHDOG_TIMEOUT_S,
+                 body: JointBody | None = None):
         self.bus = bus
         self.watchdog_timeout_s = watchdog_timeout_s
         self.protocol = proto.Protocol.for_description(description)
         self.node_ids = self.protocol.node_ids
         self.joint_names = tuple(description.joint_names)
         self._servo_index = {node: k for k, node in enumerate(self.protocol.servo_node_ids)}
-        self.servos = ServoBank(len(self._servo_index),
-                                servo or ServoParams.from_description(description))
+        if body is None:
+            body = ServoBank(len(self._servo_index),
+                             servo or ServoParams.from_description(description))
+        elif servo is not None:
+            raise ValueError('servo parameters are for the default body; give servo or body')
+        if len(body.q) != len(self._servo_index):
+            raise ValueError(f'the body has {len(body.q)} joints, the modules '
+                             f'{len(self._servo_index)}')
+        self.servos = body
         self.states = {node: proto.ModuleState.DISABLED for node in self.node_ids}
         self._clock = clock
         self._lock = threading.RLock()
@@ -259,7 +299,7 @@ class EmulatorCore(ClosedOnExit):
              level: Level = Level.OK) -> None:
         self.states[node] = state
         if node in self._servo_index:
-            self.servos.drive[self._servo_index[node]] = drive
+            self.servos.set_drive(self._servo_index[node], drive)
         self._event(level, f'module {node} {text}')
 
     def _send(self, frame: can.Message) -> None:

@@ -14,13 +14,21 @@ Integrated
 with semi-implicit Euler at a fixed sub-step: this runs for every module at the
 control rate in real time, and the torque and speed saturations make the
 right-hand side non-smooth, where scipy's adaptive solvers would crawl.
+
+:class:`JointBody` is what the emulator drives: the firmware's part (references,
+their interpolation, drive modes) for any body model. :class:`ServoBank` is the
+default body; :class:`.dynamics_body.DynamicsBody` couples the joints through
+the simulated snake instead.
 """
 from __future__ import annotations
 
+import abc
 import dataclasses
 import enum
 
 import numpy as np
+
+INTERPOLATION_HORIZON_S = 0.01   # s, the firmware moves a reference on this long at most
 
 
 class Drive(enum.IntEnum):
@@ -40,7 +48,7 @@ class ServoParams:
     inertia: float         # kg*m^2, load about the joint (+ reflected rotor inertia)
     damping: float         # N*m*s/rad, viscous load
     max_substep_s: float = 5e-4
-    interpolation_horizon_s: float = 0.01
+    interpolation_horizon_s: float = INTERPOLATION_HORIZON_S
 
     @classmethod
     def from_description(cls, description, damping: float = 0.05) -> ServoParams:
@@ -51,11 +59,19 @@ class ServoParams:
                    description.limits.velocity, description.limits.position, inertia, damping)
 
 
-class ServoBank:
-    """``n`` servos with state ``q`` (rad), ``dq`` (rad/s), last torque ``tau`` (N*m)."""
+class JointBody(abc.ABC):
+    """``n`` joints as the modules' firmware sees them (the emulator's body interface).
 
-    def __init__(self, n: int, params: ServoParams):
-        self.params = params
+    State ``q`` (rad), ``dq`` (rad/s), ``tau`` (N*m, the motor torque of the last
+    step), joint order. Per joint: the last setpoint ``q_ref``/``dq_ref`` and its age,
+    and the ``drive`` mode. Subclasses integrate the body in :meth:`advance` and
+    say what they are in ``summary`` (one line, for the log).
+    """
+
+    summary: str
+
+    def __init__(self, n: int, interpolation_horizon_s: float = INTERPOLATION_HORIZON_S):
+        self.interpolation_horizon_s = interpolation_horizon_s
         self.q = np.zeros(n)
         self.dq = np.zeros(n)
         self.tau = np.zeros(n)
@@ -67,8 +83,36 @@ class ServoBank:
     def set_reference(self, index, q_ref, dq_ref) -> None:
         self.q_ref[index], self.dq_ref[index], self.ref_age[index] = q_ref, dq_ref, 0.0
 
+    def hold(self, index) -> None:
+        """Reference = where the joint is, zero velocity (bumpless enable)."""
+        self.set_reference(index, self.q[index], 0.0)
+
+    def set_drive(self, index, drive: Drive) -> None:
+        self.drive[index] = drive
+
+    @abc.abstractmethod
     def advance(self, dt: float) -> None:
         """Integrate ``dt`` seconds with the current references and drive modes."""
+
+    def _aged_reference(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """Age the references by ``h`` s: the interpolated (rad, rad/s) at the new age."""
+        self.ref_age += h
+        horizon = self.interpolation_horizon_s
+        moving = self.ref_age <= horizon
+        return (self.q_ref + self.dq_ref * np.minimum(self.ref_age, horizon),
+                np.where(moving, self.dq_ref, 0.0))
+
+
+class ServoBank(JointBody):
+    """``n`` independent servos, each on the fixed load of ``params``."""
+
+    def __init__(self, n: int, params: ServoParams):
+        super().__init__(n, params.interpolation_horizon_s)
+        self.params = params
+        self.summary = (f'servo: each module a PD servo on a fixed load '
+                        f'(J {params.inertia:.3g} kg*m^2, b {params.damping:g} N*m*s/rad)')
+
+    def advance(self, dt: float) -> None:
         if dt <= 0:
             return
         p = self.params
@@ -77,10 +121,7 @@ class ServoBank:
         active = self.drive == Drive.ACTIVE
         brake = self.drive == Drive.BRAKE
         for _ in range(steps):
-            self.ref_age += h
-            moving = self.ref_age <= p.interpolation_horizon_s
-            q_ref = self.q_ref + self.dq_ref * np.minimum(self.ref_age, p.interpolation_horizon_s)
-            dq_ref = np.where(moving, self.dq_ref, 0.0)
+            q_ref, dq_ref = self._aged_reference(h)
             pd = p.kp * (q_ref - self.q) + p.kd * (dq_ref - self.dq)
             tau = np.where(active, np.clip(pd, -p.torque_limit, p.torque_limit), 0.0)
             dq = self.dq + h * (tau - p.damping * self.dq) / p.inertia
@@ -90,7 +131,3 @@ class ServoBank:
             self.q = np.clip(q, -p.position_limit, p.position_limit)
             self.dq = np.where(at_stop, 0.0, dq)
             self.tau = tau
-
-    def hold(self, index) -> None:
-        """Reference = where the servo is, zero velocity (bumpless enable)."""
-        self.set_reference(index, self.q[index], 0.0)

@@ -1,0 +1,57 @@
+"""module_emulator with ``body_model:=dynamics`` as installed (root conftest fixtures).
+
+The virtual bus does not cross processes, so the end-to-end run uses
+bridge_loopback (bridge_node and module_emulator in one process).
+"""
+import math
+import signal
+
+import pytest
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from snake_description import interface
+from snake_description.description import load_description
+
+DESCRIPTION = load_description()
+
+
+@pytest.mark.parametrize('params, reason', [
+    ({'body_model': 'rigid'}, 'body_model must be one of servo, dynamics'),
+    ({'body_model': 'dynamics', 'surface': 'ice'}, 'ice'),
+], ids=['model', 'surface'])
+def test_bad_body_configuration_exits_with_the_reason(launch_node, params, reason):
+    process = launch_node('snake_hw_bridge', 'module_emulator',
+                          params={'interface': 'virtual', **params})
+    assert process.wait_exit(20.0) == 1, process.output()
+    assert reason in process.output() and 'Traceback' not in process.output()
+
+
+def test_loopback_stack_with_the_dynamics_body_follows_a_trajectory(launch_node, ros_node):
+    joint_states = ros_node.collect(JointState, interface.JOINT_STATES_TOPIC,
+                                    qos=qos_profile_sensor_data)
+    # Watchdogs widened: this machine's cores are shared, the test is about the wiring.
+    stack = launch_node('snake_hw_bridge', 'bridge_loopback', params={
+        'body_model': 'dynamics', 'surface': 'paper_fig3', 'feedback_timeout_cycles': 200,
+        'status_timeout_s': 5.0, 'watchdog_timeout_s': 2.0})
+    stack.wait_for_output(r'body model dynamics: .* on paper_fig3 .* 1000 Hz physics', 20.0)
+    stack.wait_for_output(r'module 9 \(head\) reporting', 20.0)
+    publisher = ros_node.create_publisher(JointTrajectory, interface.TRAJECTORY_TOPIC, 1)
+    assert ros_node.wait_for_match(publisher, 10.0)
+    target = 0.2
+    message = JointTrajectory(joint_names=list(DESCRIPTION.joint_names))
+    for seconds in (0, 5):
+        point = JointTrajectoryPoint(positions=[target] * DESCRIPTION.n_joints)
+        point.time_from_start.sec = seconds
+        message.points.append(point)
+    publisher.publish(message)
+    stack.wait_for_output(r'module 8 enabled', 10.0)
+    # The simulated body settles on the pose; the servos then need no torque.
+    assert ros_node.spin_until(
+        lambda: joint_states and all(abs(q - target) < 0.01 for q in joint_states[-1].position),
+        10.0), stack.output()
+    last = joint_states[-1]
+    assert all(math.isfinite(e) and abs(e) <= DESCRIPTION.limits.torque for e in last.effort)
+    assert stack.stop(signal.SIGINT) == 0
+    assert 'Traceback' not in stack.output()
