@@ -8,7 +8,9 @@ BLAS runs on one thread (set below, before NumPy loads).
 
 1. Single rollout, n = 9, 1 kHz fixed step: kinematic (RK4 on the base) with
    viscous and Coulomb friction, servo mode (semi-implicit Euler), and the sim
-   node's ``SnakeStepper.step``: simulated seconds per CPU second (x real time).
+   node's ``SnakeStepper.step`` / ``step_many``: simulated seconds per CPU second
+   (x real time). The servo step itself: the reference ``servo_step`` against the
+   single-state ``ServoStepWorkspace.step`` on the same references (same run).
 2. Batched rollouts (``rollout_batch``): link-steps per second against the
    single-rollout loop.
 3. Against a compiled peer on the same chain: Pinocchio's ``aba`` / ``rnea``
@@ -38,7 +40,7 @@ from snake_description.description import load_description  # noqa: E402
 from snake_gait.core import PAPER_EFFICIENT_GAIT, serpenoid  # noqa: E402
 from snake_sim.core import SnakeStepper, chain, dynamics  # noqa: E402
 from snake_sim.core.friction import FrictionModel  # noqa: E402
-from snake_sim.core.integrators import servo_step  # noqa: E402
+from snake_sim.core.integrators import ServoStepWorkspace, servo_step  # noqa: E402
 from snake_sim.core.model import SnakeModel, absolute_from_generalized, generalized_force_from_absolute  # noqa: E402
 from snake_sim.core.pinocchio_chain import pinocchio_chain  # noqa: E402
 from snake_sim.core.rollout import rollout_batch, simulate  # noqa: E402
@@ -78,19 +80,63 @@ def single_rollouts(duration, figures):
         figures[f'us_per_step_{name}'] = per_step
         print(f'   {name:20s} {duration / cpu:7.1f} x real time  ({per_step:6.1f} us/step CPU, '
               f'{duration / wall:6.1f} x by wall clock)')
-    stepper = SnakeStepper(DESCRIPTION, SURFACE)
     steps = int(duration / DT)
-    refs = [serpenoid(k * DT, PAPER_EFFICIENT_GAIT, DESCRIPTION.n_joints)[:2] for k in range(1, steps + 1)]
+    q_refs, dq_refs = gait_references(model.n_joints, steps)
+    for kind in ('viscous', 'coulomb'):
+        friction = FrictionModel.from_surface(SURFACE, kind=kind)
+        reference, fast = servo_step_loops(model, friction, q_refs[:2000], dq_refs[:2000])
+        figures[f'us_per_step_servo_step_reference_{kind}'] = reference
+        figures[f'us_per_step_servo_step_workspace_{kind}'] = fast
+        figures[f'speedup_servo_step_{kind}'] = reference / fast
+        print(f'   servo step {kind:8s}: reference servo_step {reference:6.1f} us, ServoStepWorkspace.step '
+              f'{fast:6.1f} us ({reference / fast:4.1f} x faster)')
+    stepper = SnakeStepper(DESCRIPTION, SURFACE)
+    z0, _ = gait_start(model)
 
     def run_stepper():
-        stepper.reset()
-        for q, dq in refs:
+        stepper.reset(np.diff(z0[2:]), (0.0, 0.0, z0[2]))
+        for q, dq in zip(q_refs, dq_refs):
             stepper.step(q, dq)
-    cpu, wall, _ = timed(run_stepper)
-    figures['realtime_stepper'] = duration / cpu
-    figures['us_per_step_stepper'] = cpu / steps * 1e6
-    print(f'   {"SnakeStepper.step":20s} {duration / cpu:7.1f} x real time  '
-          f'({cpu / steps * 1e6:6.1f} us/step CPU)')
+
+    def run_stepper_blocks(block=10):
+        stepper.reset(np.diff(z0[2:]), (0.0, 0.0, z0[2]))
+        for k in range(0, steps, block):
+            stepper.step_many(q_refs[k:k + block], dq_refs[k:k + block])
+    for name, run in (('stepper', run_stepper), ('stepper_many10', run_stepper_blocks)):
+        cpu, wall, _ = timed(run, repeat=2)
+        figures[f'realtime_{name}'] = duration / cpu
+        figures[f'us_per_step_{name}'] = cpu / steps * 1e6
+        label = 'SnakeStepper.step' if name == 'stepper' else 'step_many, 10 a call'
+        print(f'   {label:20s} {duration / cpu:7.1f} x real time  ({cpu / steps * 1e6:6.1f} us/step CPU)')
+
+
+def gait_start(model):
+    """(z, zd): at rest, joints on the serpenoid at t = 0, mean heading 0 (as the rollouts start)."""
+    q0 = serpenoid(0.0, PAPER_EFFICIENT_GAIT, model.n_joints)[0]
+    headings = np.concatenate([[0.0], np.cumsum(q0)])
+    return np.concatenate([[0.0, 0.0], headings - headings.mean()]), np.zeros(model.nv)
+
+
+def gait_references(n_joints, steps):
+    """(q_ref, dq_ref), each (steps, n_joints), of the paper gait at t = dt, 2 dt, ..."""
+    q, dq, _ = serpenoid(DT * np.arange(1, steps + 1), PAPER_EFFICIENT_GAIT, n_joints)
+    return q, dq
+
+
+def servo_step_loops(model, friction, q_refs, dq_refs):
+    """CPU us per step of the reference and the workspace servo step following the same gait."""
+    workspace = ServoStepWorkspace(model, friction, SERVO, DT)
+
+    def loop(step):
+        z, zd = gait_start(model)
+        for q, dq in zip(q_refs, dq_refs):
+            z, zd, _ = step(z, zd, q, dq)
+        return z
+
+    cpu_ref, _, z_ref = timed(lambda: loop(functools.partial(_reference_step, model, friction)))
+    cpu_fast, _, z_fast = timed(lambda: loop(workspace.step), repeat=3)
+    assert np.allclose(z_ref, z_fast, rtol=0, atol=1e-9), 'workspace step and servo_step disagree'
+    return cpu_ref / len(q_refs) * 1e6, cpu_fast / len(q_refs) * 1e6
 
 
 def batched(duration, batches, figures):
@@ -143,13 +189,14 @@ def against_pinocchio(steps, figures):
             q = q + DT * v
         return q
 
-    no_torque = ServoModel(kp=0.0, kd=0.0, torque_limit=1.0, velocity_limit=1.0)
+    no_torque = ServoModel(kp=0.0, kd=0.0, torque_limit=1.0, velocity_limit=1e9)
+    workspace = ServoStepWorkspace(model, friction, no_torque, DT)
 
     def ours_closed_form():
         z, zd = absolute_from_generalized(q0), absolute_from_generalized(v0)
         zero = np.zeros(model.n_joints)
         for _ in range(steps):
-            z, zd, _ = servo_step(model, friction, no_torque, z, zd, zero, zero, DT)
+            z, zd, _ = workspace.step(z, zd, zero, zero)
         return z
 
     pin_cpu, _, q_pin = timed(pin_loop)
@@ -206,14 +253,6 @@ def against_pinocchio(steps, figures):
           f'{cpu_closed / steps * 1e6:6.2f} us (Pinocchio / our rnea = {cpu_pin / cpu_rnea:.1f})')
 
 
-def servo_steps(model, friction, count):
-    z, zd = np.zeros(model.nq), np.zeros(model.nv)
-    q, dq, _ = serpenoid(0.1, PAPER_EFFICIENT_GAIT, model.n_joints)
-    for _ in range(count):
-        z, zd, _ = servo_step(model, friction, SERVO, z, zd, q, dq, DT)
-    return z
-
-
 def cost_versus_n(duration, sizes, figures):
     print('4. cost per step against n (CPU us per step; per link in brackets)')
     friction = FrictionModel.from_surface(SURFACE)
@@ -223,13 +262,16 @@ def cost_versus_n(duration, sizes, figures):
         rollout = functools.partial(simulate, model, friction, PAPER_EFFICIENT_GAIT, duration=duration)
         cpu, _, _ = timed(rollout, repeat=2)
         kin = cpu / (duration / DT) * 1e6
-        count = 500
-        cpu, _, _ = timed(functools.partial(servo_steps, model, friction, count), repeat=2)
-        servo = cpu / count * 1e6
+        reference, servo = servo_step_loops(model, friction, *gait_references(model.n_joints, 500))
         figures[f'us_per_step_kinematic_n{n}'] = kin
         figures[f'us_per_step_servo_n{n}'] = servo
+        figures[f'us_per_step_servo_reference_n{n}'] = reference
         print(f'   n = {n:3d}: kinematic rollout {kin:7.1f} us ({kin / n:5.2f}), servo step {servo:7.1f} us '
-              f'({servo / n:5.2f})')
+              f'({servo / n:5.2f}), reference servo_step {reference:7.1f} us')
+
+
+def _reference_step(model, friction, z, zd, q, dq):
+    return servo_step(model, friction, SERVO, z, zd, q, dq, DT)
 
 
 def main(argv=None):

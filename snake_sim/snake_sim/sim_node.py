@@ -206,8 +206,7 @@ class SimNode(Node):
         times = (self._steps + np.arange(steps)) * self.settings.dt
         reference = self.buffer.sample(times, self._state.joint_positions)
         try:
-            for q_ref, dq_ref in zip(reference.q, reference.dq):
-                self.stepper.step(q_ref, dq_ref)
+            self.stepper.step_many(reference.q, reference.dq)
         except FloatingPointError as error:
             self._resets += 1
             self._last_error = str(error)

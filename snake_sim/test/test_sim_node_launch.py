@@ -141,7 +141,7 @@ def test_publishes_clock_faster_than_real_time(launch_node, ros_node):
     values, _ = sim_status(diagnostics)
     assert rate > 1.0, 'not faster than real time'
     assert rate == pytest.approx(float(values['real_time_factor']), rel=0.2)
-    assert values['real_time_factor_target'] == '3'
+    assert float(values['real_time_factor_target']) == 3.0
     assert len(states[-1].name) == 3
     assert states[-1].header.stamp.sec < 1000, 'with /clock the stamps are sim time from 0'
 

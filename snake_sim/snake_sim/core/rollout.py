@@ -23,7 +23,7 @@ from snake_gait.core import SerpenoidParams, joint_phase_offsets, serpenoid_at_p
 from . import kinematic
 from .energy import MIN_SKIP_PERIODS, WindowAverages, averaging_window, sample_series
 from .friction import FrictionModel
-from .integrators import servo_acceleration, servo_step
+from .integrators import ServoStepWorkspace, servo_acceleration, servo_step
 from .model import SnakeModel
 from .servo import ServoModel
 
@@ -113,15 +113,18 @@ class _Rollouts:
             raise ValueError(f'duration must be > 0, got {duration}')
         self.model, self.friction, self.servo = model, friction, servo
         self.params = params_array(params)
-        self.dt, self.n_steps = dt, int(round(duration / dt))
+        # Whole steps covering `duration` (rounded up; 1e-6 step of slack for float noise), so
+        # a window ending exactly at `duration` (e.g. a whole number of periods) is never cut.
+        self.dt, self.n_steps = dt, math.ceil(duration / dt - 1e-6)
         if isinstance(sample_every, bool) or not isinstance(sample_every, int) or sample_every < 1:
             raise ValueError(f'sample_every must be an integer >= 1, got {sample_every!r}')
+        self.start, self.end, self.periods = averaging_window(self.params[:, 3], self.n_steps * dt, dt,
+                                                              skip_periods)
         # Samples (for the averages, the energy balance and the trajectory) every
         # `every` steps; the run is extended by fewer than `every` steps so that its
-        # last step is a sample (the averaging windows lie within `duration`).
+        # last step is a sample (the averaging windows lie within the steps above).
         self.every = sample_every
         self.n_steps = -(-self.n_steps // sample_every) * sample_every
-        self.start, self.end, self.periods = averaging_window(self.params[:, 3], duration, dt, skip_periods)
         self.averages = WindowAverages(self.start, self.end, self.n_steps // self.every, dt * self.every)
         self.chunk_steps = max(1, chunk_steps // self.every) * self.every
         self.recorder = _Recorder() if record else None
@@ -196,25 +199,36 @@ def _initial_servo_state(run: _Rollouts):
 
 
 def _servo_fixed(run: _Rollouts):
-    """Semi-implicit Euler with implicit PD (:func:`integrators.servo_step`)."""
+    """Semi-implicit Euler with implicit PD (:func:`integrators.servo_step`); one rollout takes
+    the same step through :class:`integrators.ServoStepWorkspace` (no batch axis)."""
     model, friction, servo, dt = run.model, run.friction, run.servo, run.dt
     z, zd = _initial_servo_state(run)
+    single = z.shape[0] == 1
+    if single:
+        advance, z, zd = ServoStepWorkspace(model, friction, servo, dt).step, z[0], zd[0]
+    else:
+        def advance(z, zd, q_ref, dq_ref):
+            return servo_step(model, friction, servo, z, zd, q_ref, dq_ref, dt)
     tau = None
     for k0, k1 in run.chunks():
         t, (q_ref, dq_ref, _) = run.reference(k0, k1, 1)
         if tau is None:
-            tau = servo.torque(np.diff(z[:, 2:], axis=-1), np.zeros_like(q_ref[0]), q_ref[0], dq_ref[0])
+            tau = servo.torque(np.diff(z[..., 2:], axis=-1), np.zeros_like(q_ref[0]), q_ref[0], dq_ref[0])
+            tau = tau[0] if single else tau
         zs, zds, taus = [z], [zd], [tau]
+        q_steps, dq_steps = (q_ref[:, 0], dq_ref[:, 0]) if single else (q_ref, dq_ref)
         for i in range(1, k1 - k0 + 1):
-            z, zd, tau = servo_step(model, friction, servo, z, zd, q_ref[i], dq_ref[i], dt)
+            z, zd, tau = advance(z, zd, q_steps[i], dq_steps[i])
             zs.append(z)
             zds.append(zd)
             taus.append(tau)
         if not np.all(np.isfinite(zd)):
             raise FloatingPointError(f'servo simulation diverged before t = {t[-1]:.3f} s; reduce dt')
         steps = run.samples()
-        run.add(k0, k1, t[steps], np.array(zs[steps]), np.array(zds[steps]), np.array(taus[steps]),
-                q_ref[steps])
+        samples = (np.array(series[steps]) for series in (zs, zds, taus))
+        if single:
+            samples = (sample[:, None] for sample in samples)
+        run.add(k0, k1, t[steps], *samples, q_ref[steps])
 
 
 def _adaptive(run: _Rollouts, mode: str, rtol: float, atol: float):

@@ -1,18 +1,20 @@
 """Fixed-step servo-mode simulation of one snake, for the ROS sim node.
 
 The node owns time: it calls :meth:`SnakeStepper.step` once per ``dt`` with the
-joint reference it received, and reads :attr:`SnakeStepper.state` when it
+joint reference it received (or :meth:`SnakeStepper.step_many` with a block of
+references for several steps), and reads :attr:`SnakeStepper.state` when it
 publishes. ROS-free, SI units throughout.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from . import chain
 from .friction import FrictionModel
-from .integrators import servo_step
+from .integrators import ServoStepWorkspace
 from .model import SnakeModel, absolute_from_generalized
 from .servo import ServoModel
 
@@ -72,6 +74,7 @@ class SnakeStepper:
                                                    paper_torque=paper_torque)
         self.servo = ServoModel.from_description(description)
         self.dt = float(dt)
+        self._workspace = ServoStepWorkspace(self.model, self.friction, self.servo, self.dt)
         self.reset()
 
     @property
@@ -94,10 +97,22 @@ class SnakeStepper:
 
     def step(self, q_ref, dq_ref) -> None:
         """Advance one ``dt`` with the servos tracking ``q_ref`` (rad), ``dq_ref`` (rad/s)."""
-        q_ref = self._vector(q_ref, self.n_joints, 'q_ref')
-        dq_ref = self._vector(dq_ref, self.n_joints, 'dq_ref')
+        q_ref = self._reference(q_ref, (self.n_joints,), 'q_ref')
+        dq_ref = self._reference(dq_ref, (self.n_joints,), 'dq_ref')
         self._hold_pose = None
         self._advance(q_ref, dq_ref)
+
+    def step_many(self, q_refs, dq_refs) -> None:
+        """Advance ``len(q_refs)`` steps of ``dt``, step k tracking ``q_refs[k]`` (rad),
+        ``dq_refs[k]`` (rad/s), both of shape (k, n_joints): the same as calling
+        :meth:`step` row by row, with the input checked once."""
+        q_refs = np.asarray(q_refs, dtype=float)
+        shape = (q_refs.shape[0] if q_refs.ndim == 2 else -1, self.n_joints)
+        q_refs = self._reference(q_refs, shape, 'q_refs')
+        dq_refs = self._reference(dq_refs, shape, 'dq_refs')
+        self._hold_pose = None
+        for q_ref, dq_ref in zip(q_refs, dq_refs):
+            self._advance(q_ref, dq_ref)
 
     def hold(self) -> None:
         """Advance one ``dt`` with the servos holding the pose they had when holding began."""
@@ -106,10 +121,10 @@ class SnakeStepper:
         self._advance(self._hold_pose, np.zeros(self.n_joints))
 
     def _advance(self, q_ref, dq_ref) -> None:
-        self._z, self._zd, self._tau = servo_step(self.model, self.friction, self.servo,
-                                                  self._z, self._zd, q_ref, dq_ref, self.dt)
-        if not np.isfinite(self._zd).all():
+        z, zd, tau = self._workspace.step(self._z, self._zd, q_ref, dq_ref)
+        if not math.isfinite(zd @ zd):           # NaN or inf anywhere (cheaper than isfinite().all())
             raise FloatingPointError(f'simulation diverged at t = {self._t:.4f} s')
+        self._z, self._zd, self._tau = z, zd, tau
         self._t += self.dt
         self._state = None
 
@@ -140,9 +155,17 @@ class SnakeStepper:
 
     @staticmethod
     def _vector(values, size: int, name: str) -> np.ndarray:
+        """A finite float vector of shape (size,), copied."""
+        return SnakeStepper._reference(values, (size,), name).copy()
+
+    @staticmethod
+    def _reference(values, shape: tuple, name: str) -> np.ndarray:
+        """``values`` as a finite float array of ``shape`` (not copied: only read)."""
         array = np.asarray(values, dtype=float)
-        if array.shape != (size,):
-            raise ValueError(f'{name} must have shape ({size},), got {array.shape}')
-        if not np.isfinite(array).all():
+        if array.shape != shape:
+            expected = ', '.join('k' if size < 0 else str(size) for size in shape)
+            raise ValueError(f'{name} must have shape ({expected}{"," if len(shape) == 1 else ""}), '
+                             f'got {array.shape}')
+        if not all(map(math.isfinite, array.ravel().tolist())):   # ~3x cheaper than np.isfinite for (8,)
             raise ValueError(f'{name} must be finite, got {array}')
-        return array.copy()
+        return array
