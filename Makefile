@@ -46,8 +46,10 @@ test-vcan: setup
 lint: setup
 	$(IN_ENV) ruff check .
 
+# Each benchmark prints ratios measured in one run (see README, Benchmarks).
 bench: setup
-	$(IN_ENV) python benchmarks/run_all.py
+	@for script in benchmarks/bench_*.py; do \
+		echo "== $$script"; $(IN_ENV) python $$script || exit 1; done
 
 # Regenerate snake_gait/snake_gait/config/gait_map.yaml (energy-optimal
 # alpha, beta and speed per omega for each surface; ~12 min on 2 cores).

@@ -156,11 +156,14 @@ def _figure4(args, description, base, evaluate, pmap, factory, folder):
     rows, meta = studies.figure4(evaluate, base, args.omegas)
     meta.update(case=dataclasses.asdict(base))
     output.write_results(folder, 'figure4', rows, meta, _plot_figure4)
-    lines = [f'{name}: V/omega {v["speed_per_omega_at_lowest_omega"]:.4g} -> '
-             f'{v["speed_per_omega_at_highest_omega"]:.4g} m/rad, within 5 % up to omega '
-             f'{v["max_omega_within_5_percent"]:g} rad/s' for name, v in meta['linearity'].items()]
+    lines = [f'{name}: V = {v["k_fit"]:.4g} m/rad * omega (R^2 {v["r_squared"]:.5f}); V/omega '
+             f'{v["speed_per_omega_at_lowest_omega"]:.4g} -> {v["speed_per_omega_at_highest_omega"]:.4g} '
+             f'm/rad, within 1 % / 5 % up to omega {v["max_omega_within_1_percent"]:g} / '
+             f'{v["max_omega_within_5_percent"]:g} rad/s; P_in, P_L, K_E ~ omega^'
+             f'{v["power_in_exponent"]:.2f}, {v["power_loss_exponent"]:.2f}, '
+             f'{v["kinetic_energy_exponent"]:.2f}' for name, v in meta['linearity'].items()]
     return output.format_table(rows[::max(1, len(rows) // 12)],
-                               ['profile', 'omega', 'speed', 'power_in', 'kinetic_energy']) + \
+                               ['profile', 'omega', 'speed', 'power_in', 'power_loss', 'kinetic_energy']) + \
         '\n' + '\n'.join(lines)
 
 
@@ -172,7 +175,8 @@ def _figure5(args, description, base, evaluate, pmap, factory, folder):
     output.write_results(folder, 'figure5', rows, meta, _plot_figure5)
     return output.format_table(rows, ['sweep', 'ratio', 'n_links', 'alpha', 'beta', 'speed',
                                       'power_in']) + f'\ntrends (+1 increasing, -1 decreasing): ' \
-                                                     f'{meta["trends"]}'
+                                                     f'{meta["trends"]}; {meta["rollouts_run"]} ' \
+                                                     f'rollouts run by the optimisations'
 
 
 def _figure6(args, description, base, evaluate, pmap, factory, folder):

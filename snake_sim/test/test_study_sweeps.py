@@ -9,8 +9,10 @@ import pytest
 from snake_sim.study_core import studies
 from snake_sim.study_core.cache import ResultCache
 from snake_sim.study_core.cases import RolloutCase
+from snake_sim.study_core.optimize import Bounds
+from snake_sim.study_core.rollouts import evaluate_batch
 from snake_sim.study_core.runner import ParallelMap
-from snake_sim.study_core.sweeps import Evaluator
+from snake_sim.study_core.sweeps import Evaluator, EvaluatorFactory
 
 CHEAP = RolloutCase(n_links=4, link_length=0.1, link_mass=0.4, c_t=1.0, c_n=10.0, alpha=0.7,
                     beta=0.8, gamma=0.0, omega=3.0, dt=2e-3, periods=1)
@@ -26,6 +28,16 @@ def test_table2_is_reproducible_run_to_run():
     # paper's P_L/K_E of 0.04..0.29 1/s cannot come out of the stated model.
     assert all(r['loss_ratio'] >= 2.0 * CHEAP.c_t for r in ours)
     assert all(r['paper_power_loss'] > 0 for r in ours)
+
+
+def test_averaging_window_is_exactly_the_cases_whole_periods():
+    # 3 periods at omega 4 rad/s are 2356.19 steps of 2 ms: a step count rounded down
+    # would cut the window short of its last period's end.
+    cases = [CHEAP.with_gait(omega=w) for w in (3.0, 4.0)]
+    for case, figures in zip(cases, evaluate_batch(cases[:1]) + evaluate_batch(cases[1:])):
+        assert figures['periods_averaged'] == case.periods
+        assert figures['window_start'] == pytest.approx(case.skip_periods * case.period_s, abs=1e-12)
+        assert figures['window_end'] == pytest.approx(case.duration_s, abs=1e-12)
 
 
 def test_cache_makes_a_rerun_free(tmp_path):
@@ -77,7 +89,6 @@ def test_optimize_json_cli(tmp_path):
     assert record['speed'] == pytest.approx(0.03, rel=2e-3)
     assert record['power_in'] <= record['baseline']['power_in']
     assert {p.suffix for p in (tmp_path / 'out').iterdir()} == {'.json', '.csv', '.png'}
-    assert dataclasses.is_dataclass(CHEAP)
 
 
 def test_figure5_alpha_trend_as_our_model_gives_it():
@@ -89,3 +100,22 @@ def test_figure5_alpha_trend_as_our_model_gives_it():
             for e in entries]
     assert studies.trends(rows)['alpha_vs_ratio'] == 1.0
     assert all(0.75 < e.beta < 0.95 for e in entries)
+
+
+@pytest.mark.slow
+def test_figure5_beta_trend_as_our_model_gives_it():
+    """beta* falls with n in our model, as the paper claims: the full study (servo, dt 1 ms,
+    omega 2, n = 8 base) gives 1.517, 1.190, 0.961, 0.802, 0.688, 0.545 rad for n = 4, 6, 8,
+    10, 12, 16. Here the same figure5 code, kinematic drive, 2 ms steps, omega 3, a 3 x 3
+    start grid (beta 0.3, 1.05, 1.8): a minimiser that does not move from the grid misses
+    every value by more than the tolerance."""
+    base = dataclasses.replace(CHEAP, mode='kinematic')
+    bounds = Bounds(alpha=(0.15, 0.5), beta=(0.3, 1.8))
+    with ParallelMap(workers=2, progress=False) as pmap:
+        # n = 12 first: the longest task, so the two workers finish together.
+        rows, meta = studies.figure5(pmap, EvaluatorFactory(None), base, [], [12, 4, 8], omega=3.0,
+                                     bounds=bounds, grid_points=3, maxiter=15)
+    beta = {r['n_links']: r['beta'] for r in rows}
+    assert meta['trends']['beta_vs_links'] == -1.0
+    assert beta == pytest.approx({4: 1.517, 8: 0.961, 12: 0.688}, abs=0.06)
+    assert all(r['success'] for r in rows)

@@ -39,6 +39,8 @@ from snake_gait.core import PAPER_EFFICIENT_GAIT
 from .cases import RolloutCase
 
 OBJECTIVES = ('power', 'cost_of_transport')
+# Normalised J (1 at the start) given to the minimiser for shapes that do not move forward.
+_NOT_MOVING = 1e9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,15 +236,30 @@ def _minimise_shape(evaluate, case, speed, omega, x0, lower, upper, step, maxite
             if scale is None:
                 scale = costs[0] if math.isfinite(costs[0]) and costs[0] > 0 else 1.0
             costs = costs / scale
-            gradient = np.array([(costs[1] - costs[2]) / (plus[0] - minus[0]),
-                                 (costs[3] - costs[4]) / (plus[1] - minus[1])])
-            memo[key] = (float(costs[0]), gradient)
+            centre = np.array([x[0], x[1]])
+            gradient = np.array([_difference(costs[0], costs[1 + 2 * i], costs[2 + 2 * i], centre[i],
+                                             plus[i], minus[i]) for i in range(2)])
+            # A shape that does not move forward has J = inf; L-BFGS-B (scipy 1.17) stops
+            # and reports convergence on an infinite value, but backtracks from a large one.
+            value = float(costs[0]) if math.isfinite(costs[0]) else _NOT_MOVING
+            memo[key] = (value, gradient)
         return memo[key]
 
     result = optimize.minimize(value_and_gradient, np.clip(x0, lower, upper), jac=True,
                                method='L-BFGS-B', bounds=list(zip(lower, upper)),
                                options={'maxiter': maxiter, 'ftol': 1e-7, 'gtol': 1e-5})
     return result, count
+
+
+def _difference(centre, up, down, x, x_up, x_down) -> float:
+    """Central difference of J, one-sided where a neighbour does not move forward (J = inf)."""
+    if not math.isfinite(centre):
+        return 0.0
+    if not math.isfinite(up):
+        up, x_up = centre, x
+    if not math.isfinite(down):
+        down, x_down = centre, x
+    return (up - down) / (x_up - x_down) if x_up > x_down else 0.0
 
 
 def _objective(figures: dict, objective: str, case: RolloutCase, speed: float) -> float:

@@ -34,10 +34,10 @@ def evaluate_batch(cases) -> list[dict]:
     description = _description(first.n_links, first.link_length, first.link_mass)
     surface = Surface('study', first.c_t, first.c_n, first.mu_t, first.mu_n)
     params = np.array([(c.alpha, c.beta, c.gamma, c.omega) for c in cases])
-    # A hair over the nominal duration so that the last period is not lost to rounding.
-    summary = rollout_batch(description, params, surface, first.duration_s + 0.5 * first.dt,
-                            first.dt, mode=first.mode, friction=first.friction,
-                            paper_torque=first.paper_torque, skip_periods=first.skip_periods)
+    # The core runs whole steps covering the duration and averages exactly `periods` periods.
+    summary = rollout_batch(description, params, surface, first.duration_s, first.dt, mode=first.mode,
+                            friction=first.friction, paper_torque=first.paper_torque,
+                            skip_periods=first.skip_periods)
     return [{key: _plain(value, b) for key, value in summary.items() if key != 'wall_time'}
             for b in range(len(cases))]
 

@@ -69,24 +69,47 @@ def figure4(evaluate, base: RolloutCase, omegas, profiles=FIGURE4_PROFILES) -> t
              'speed': f['speed'], 'power_in': f['power_in'], 'power_loss': f['power_loss'],
              'kinetic_energy': f['kinetic_energy'], 'tracking_error_percent': f['tracking_error_percent'],
              'speed_per_omega': f['speed'] / c.omega} for (name, c), f in zip(cases, figures)]
-    linearity = {}
-    for name in profiles:
-        mine = [r for r in rows if r['profile'] == name]
-        ratio = np.array([r['speed_per_omega'] for r in mine])
-        reference = ratio[0]   # the slowest gait: closest to the inertia-free limit
-        within = [r['omega'] for r, k in zip(mine, ratio) if abs(k / reference - 1.0) <= 0.05]
-        linearity[name] = {'speed_per_omega_at_lowest_omega': float(reference),
-                           'speed_per_omega_at_highest_omega': float(ratio[-1]),
-                           'max_omega_within_5_percent': float(max(within))}
+    linearity = {name: proportionality([r for r in rows if r['profile'] == name]) for name in profiles}
     return rows, {'linearity': linearity}
+
+
+def proportionality(rows) -> dict:
+    """How well V_cm = k*omega (and P ~ omega^p) describes one profile's rows, sorted by omega.
+
+    k_fit: m/rad, least squares through the origin; r_squared: 1 - SS_res/SS_tot (about
+    the mean); max_omega_within_*: rad/s, the largest omega up to which every V/omega
+    stays within 1 % / 5 % of its value at the lowest omega (nearest the inertia-free
+    limit); *_exponent: log-log least-squares slope of P_in, P_L and K_E against omega.
+    """
+    rows = sorted(rows, key=lambda r: r['omega'])
+    omega = np.array([r['omega'] for r in rows])
+    speed = np.array([r['speed'] for r in rows])
+    k = float(omega @ speed / (omega @ omega))
+    r_squared = 1.0 - np.sum((speed - k * omega) ** 2) / np.sum((speed - speed.mean()) ** 2)
+    deviation = np.abs(speed / omega / (speed[0] / omega[0]) - 1.0)
+
+    def up_to(tolerance):
+        outside = np.nonzero(deviation > tolerance)[0]
+        return float(omega[outside[0] - 1] if len(outside) else omega[-1])
+
+    def exponent(key):
+        return float(np.polyfit(np.log(omega), np.log([r[key] for r in rows]), 1)[0])
+
+    return {'k_fit': k, 'r_squared': float(r_squared),
+            'speed_per_omega_at_lowest_omega': float(speed[0] / omega[0]),
+            'speed_per_omega_at_highest_omega': float(speed[-1] / omega[-1]),
+            'max_omega_within_1_percent': up_to(0.01), 'max_omega_within_5_percent': up_to(0.05),
+            'power_in_exponent': exponent('power_in'), 'power_loss_exponent': exponent('power_loss'),
+            'kinetic_energy_exponent': exponent('kinetic_energy')}
 
 
 def _shape_task(task):
     """Worker: one fixed-omega shape optimisation (module-level, picklable)."""
     evaluate_factory, case, omega, bounds, grid_points, maxiter = task
-    result = optimal_shape(evaluate_factory(), case, omega, bounds=bounds, grid_points=grid_points,
+    evaluate = evaluate_factory()
+    result = optimal_shape(evaluate, case, omega, bounds=bounds, grid_points=grid_points,
                            maxiter=maxiter)
-    return dataclasses.asdict(result)
+    return {**dataclasses.asdict(result), 'rollouts_run': evaluate.rollouts_run}
 
 
 def figure5(pmap: ParallelMap, evaluate_factory, base: RolloutCase, ratios, link_counts, *,
@@ -107,7 +130,7 @@ def figure5(pmap: ParallelMap, evaluate_factory, base: RolloutCase, ratios, link
              'omega': r['omega'], 'power_per_speed_squared': r['power_per_speed_squared'],
              'speed': r['figures']['speed'], 'power_in': r['figures']['power_in'],
              'success': r['success']} for (sweep, ratio, n), r in zip(labels, results)]
-    return rows, {'trends': trends(rows)}
+    return rows, {'trends': trends(rows), 'rollouts_run': sum(r['rollouts_run'] for r in results)}
 
 
 def trends(rows) -> dict:
