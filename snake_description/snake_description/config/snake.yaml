@@ -43,11 +43,14 @@ can:
   bitrate: 1000000         # bit/s, classic CAN
 
 gait:
-  # Placeholder velocity calibration for /cmd_vel steering, used until the
-  # energy-study gait map replaces it: forward speed = speed_per_omega * omega,
-  # turn rate = yaw_rate_per_gamma * omega * gamma.
-  speed_per_omega: 0.02    # m/s per rad/s
-  yaw_rate_per_gamma: 1.0  # (rad/s) per (rad/s * rad)
+  # Linear velocity calibration for /cmd_vel steering in gait_mode manual
+  # (gait_mode efficient uses the energy study's gait map instead):
+  # forward speed = speed_per_omega * omega, turn rate = yaw_rate_per_gamma *
+  # omega * gamma. Measured with `simulate` (kinematic, paper_efficient surface,
+  # the paper's efficient shape alpha 0.7, beta 0.8): 0.0421 m/s at 1.5 rad/s,
+  # 0.0825 m/s at 3 rad/s; heading rate 0.337 rad/s at omega 3, gamma 0.1.
+  speed_per_omega: 0.0275  # m/s per rad/s
+  yaw_rate_per_gamma: 1.12 # (rad/s) per (rad/s * rad)
   max_omega: 4.0           # rad/s
   amplitude_rate: 0.5      # rad/s, slew limit of alpha and gamma changes
   ramp_time: 2.0           # s, start-from-straight / stop-to-straight ramp
