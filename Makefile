@@ -7,6 +7,7 @@ REQ_STAMP := $(VENV)/.requirements-installed
 IN_ENV := tools/in_env
 DEMO_ARGS ?=
 PYTEST_ARGS ?=
+VCAN_SET ?= full
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
@@ -35,13 +36,13 @@ demo: setup
 # pytest exits 5 when nothing was collected: not a failure for a partial checkout.
 test: setup
 	$(IN_ENV) python -m pytest $(PYTEST_ARGS) || [ $$? -eq 5 ]
-	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=1
+	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=1 VCAN_SET=runner
 
 test-fast: setup
 	$(IN_ENV) python -m pytest -m "not slow" $(PYTEST_ARGS)
 
 test-vcan: setup
-	VCAN_OPTIONAL=$(VCAN_OPTIONAL) $(IN_ENV) tests/vcan/run_vcan_tests.sh
+	VCAN_OPTIONAL=$(VCAN_OPTIONAL) VCAN_SET=$(VCAN_SET) $(IN_ENV) tests/vcan/run_vcan_tests.sh
 
 lint: setup
 	$(IN_ENV) ruff check .

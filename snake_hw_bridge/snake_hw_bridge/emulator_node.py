@@ -48,6 +48,10 @@ EMULATOR_PARAMETERS = [
                   minimum=0.01, maximum=10.0),
     ParameterSpec('load_damping', 0.05, 'N*m*s/rad, viscous load on each servo (servo body)',
                   read_only=True, minimum=0.0, maximum=100.0),
+    ParameterSpec('servo_substep_s', 5e-4,
+                  's, servo body: explicit integration sub-step (stable below ~5 ms); raise it '
+                  'only where the CPU is slow, e.g. an emulated VM', read_only=True,
+                  minimum=1e-5, maximum=5e-3),
     ParameterSpec('body_model', BODY_MODELS[0],
                   f'{" or ".join(BODY_MODELS)}: each module a servo on a fixed load, or the '
                   'joints of one simulated snake (snake_sim, hardware-in-the-loop)', read_only=True),
@@ -84,6 +88,7 @@ class EmulatorNode(CoreNode):
         faults = faults_from(values)
         body = make_body(values['body_model'], self.description, surface=values['surface'],
                          load_damping=values['load_damping'],
+                         servo_substep_s=values['servo_substep_s'],
                          physics_rate_hz=values['physics_rate_hz'])
         self.core = EmulatorCore.open(self.config, self.description, faults, body=body,
                                       watchdog_timeout_s=values['watchdog_timeout_s'])

@@ -1,22 +1,21 @@
 #!/usr/bin/env bash
-# Idempotently install the Debian packages needed by tests/vcan/vm_run.py.
+# Idempotently install the Debian packages that tests/vcan/vm_run.py needs.
 #
-# Only packages that are missing (per `dpkg -s`) are installed, and
-# `apt-get update` runs only when something has to be installed.
+# Only packages that are missing are installed, and `apt-get update` runs only
+# when something has to be installed (sudo when not root).  Exit status 0 when
+# all are present afterwards; non-zero (apt's) otherwise.
 #
-# linux-image-amd64 puts a kernel in /boot and runs its postinst hooks
-# (depmod, initramfs-tools / update-grub if present).  With
-# --no-install-recommends no initramfs generator or bootloader is pulled in,
-# so the hooks have nothing to do and succeed in a container.  The kernel is
-# never booted by the host, only by QEMU (vm_run.py builds its own initramfs).
+# linux-image-amd64 brings initramfs-tools, whose hook builds an initrd in
+# /boot that nothing uses: vm_run.py builds its own small initramfs.  The
+# kernel is never booted by the host, only by QEMU.  About a minute on a
+# fresh machine.
 set -euo pipefail
 
-PKGS=(qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils xz-utils)
+PKGS=(qemu-system-x86 linux-image-amd64 busybox-static cpio kmod can-utils)
 
 missing=()
 for p in "${PKGS[@]}"; do
-    if ! dpkg -s "$p" >/dev/null 2>&1 || \
-       ! dpkg -s "$p" 2>/dev/null | grep -q '^Status: install ok installed'; then
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed'; then
         missing+=("$p")
     fi
 done
@@ -28,7 +27,7 @@ fi
 
 SUDO=()
 if [ "$(id -u)" -ne 0 ]; then
-    SUDO=(sudo)
+    SUDO=(sudo -n)
 fi
 
 echo "install_vm_packages: installing ${missing[*]}"
@@ -36,5 +35,5 @@ export DEBIAN_FRONTEND=noninteractive
 "${SUDO[@]}" apt-get update -qq
 "${SUDO[@]}" apt-get install -y -qq --no-install-recommends \
     -o Dpkg::Options::=--force-confdef -o Dpkg::Options::=--force-confold \
-    "${missing[@]}"
+    "${missing[@]}" >/dev/null
 echo "install_vm_packages: done"

@@ -178,7 +178,7 @@ class BusHealth:
             return 'recovered'
         return None
 
-    def on_send_error(self, exc: can.CanError) -> None:
+    def on_send_error(self, exc: Exception) -> None:
         if is_tx_queue_full(exc):
             self.tx_queue_full += 1
         else:
@@ -187,11 +187,14 @@ class BusHealth:
 
 
 def send_without_blocking(bus: can.BusABC, msg: can.Message, health: BusHealth) -> bool:
-    """Send ``msg`` or count why not; never blocks (timeout 0), never raises CanError."""
+    """Send ``msg`` or count why not; never blocks (timeout 0), never raises CanError.
+
+    Also catches what python-can's socketcan backend raises for a socket closed
+    under it (ValueError: fd -1; OSError), e.g. a heartbeat racing a shutdown."""
     try:
         bus.send(msg, timeout=0.0)
         return True
-    except can.CanError as exc:
+    except (can.CanError, OSError, ValueError) as exc:
         health.on_send_error(exc)
         return False
 

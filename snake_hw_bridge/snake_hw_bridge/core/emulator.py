@@ -46,14 +46,15 @@ PHYSICS_RATE_RANGE_HZ = (100.0, 5000.0)          # Hz; above, one core cannot ke
 
 
 def make_body(model: str, description, *, surface: str | None = None,
-              load_damping: float = 0.05,
+              load_damping: float = 0.05, servo_substep_s: float = 5e-4,
               physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ) -> JointBody:
     """The emulated joints: ``'servo'`` (each on a fixed load with ``load_damping``
     N*m*s/rad) or ``'dynamics'`` (one simulated snake on the description's surface
     ``surface``, None or '' = its default, stepped at ``physics_rate_hz`` Hz)."""
     if model == 'servo':
         return ServoBank(description.n_joints,
-                         ServoParams.from_description(description, damping=load_damping))
+                         ServoParams.from_description(description, damping=load_damping,
+                                                      max_substep_s=servo_substep_s))
     if model != 'dynamics':
         raise ValueError(f'body_model must be one of {", ".join(BODY_MODELS)}, got {model!r}')
     low, high = PHYSICS_RATE_RANGE_HZ

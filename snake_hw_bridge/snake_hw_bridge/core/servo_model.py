@@ -51,12 +51,14 @@ class ServoParams:
     interpolation_horizon_s: float = INTERPOLATION_HORIZON_S
 
     @classmethod
-    def from_description(cls, description, damping: float = 0.05) -> ServoParams:
+    def from_description(cls, description, damping: float = 0.05,
+                         max_substep_s: float = 5e-4) -> ServoParams:
         """A module's load: the next link as a rod pivoting at the joint, m*L^2/3."""
         link = description.link
         inertia = link.mass * link.length ** 2 / 3.0 + description.servo.rotor_inertia
         return cls(description.servo.kp, description.servo.kd, description.limits.torque,
-                   description.limits.velocity, description.limits.position, inertia, damping)
+                   description.limits.velocity, description.limits.position, inertia, damping,
+                   max_substep_s)
 
 
 class JointBody(abc.ABC):

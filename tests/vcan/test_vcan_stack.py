@@ -1,0 +1,411 @@
+"""The hardware stack as separate processes on real SocketCAN: vcan0 inside the VM.
+
+``module_emulator`` and ``bridge_node`` talk over vcan0 (python-can's socketcan
+interface), ``gait_node`` feeds the bridge serpenoid trajectories, ``candump``
+(can-utils, a peer nobody here wrote) records the bus and ``cansend`` injects
+frames. The log is decoded with cantools straight from the DBC.
+
+Under software emulation a node takes 15-30 s to start, so the stack is started
+once for this module and the tests run in file order, the destructive one
+(killing the bridge) last. Rates are lowered for the emulated CPU (one TCG vCPU
+runs about 50x slower than the host): a 10 Hz control loop and a 2 Hz gait,
+with feedback, command and firmware watchdog timeouts to match.
+"""
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass
+
+import can
+import cantools
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.qos import qos_profile_sensor_data
+from scipy.optimize import minimize_scalar
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from snake_description import interface
+from snake_description.description import load_description
+from snake_gait.core import SerpenoidParams, serpenoid
+from snake_hw_bridge.core import protocol as proto
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+
+DESCRIPTION = load_description()
+N_JOINTS = DESCRIPTION.n_joints
+NODE_IDS = DESCRIPTION.can.node_ids
+SERVO_NODE_IDS = NODE_IDS[:N_JOINTS]
+DB = cantools.database.load_file(str(proto.DBC_PATH))
+CHANNEL = 'vcan0'
+BUS = {'interface': 'socketcan', 'channel': CHANNEL}
+
+CONTROL_RATE_HZ = 10.0
+DIAGNOSTICS = {'diagnostics_period_s': 1.0}
+# s, the emulated firmware's watchdog. The real one is 0.1 s
+# (protocol.FIRMWARE_WATCHDOG_TIMEOUT_S), but a Python emulator on one emulated
+# CPU answers its 50 heartbeats a second up to several 100 ms late; the 0.1 s
+# figure is checked by the back-to-back suite on vcan0 (test_vcan_back2back.py).
+EMULATOR_WATCHDOG_S = 2.0
+# The servo body's explicit sub-step: 0.5 ms by default; 5 ms (still inside the
+# ~5.3 ms stability limit kd/J) keeps the emulator's CPU within reach of TCG.
+EMULATOR_PARAMS = {**BUS, **DIAGNOSTICS, 'watchdog_timeout_s': EMULATOR_WATCHDOG_S,
+                   'servo_substep_s': 5e-3}
+BRIDGE_PARAMS = {**BUS, **DIAGNOSTICS, 'control_rate_hz': CONTROL_RATE_HZ, 'auto_enable': False,
+                 'feedback_timeout_cycles': 50, 'status_timeout_s': 5.0,
+                 'command_timeout_s': 3.0, 'disable_timeout_s': 8.0}
+# A slow, small gait: peak joint velocity 2*alpha*omega = 0.6 rad/s, so 150 ms of
+# send jitter (seen under TCG) moves a setpoint by at most 0.09 rad.
+GAIT = SerpenoidParams(alpha=0.3, beta=0.8, gamma=0.0, omega=1.0)
+GAIT_PARAMS = {'alpha': GAIT.alpha, 'beta': GAIT.beta, 'gamma': GAIT.gamma,
+               'omega': GAIT.omega, 'rate_hz': 2.0, 'horizon_s': 3.0, 'horizon_points': 16}
+# The emulated modules stand for microcontrollers of their own: the host side
+# (bridge, gait) yields the one emulated CPU to them.
+HOST_SIDE_NICENESS = 5
+STARTUP_S = 300.0     # s, deadline for a node to start (15-30 s when the host is quiet)
+WAIT_S = 60.0         # s, deadline for conditions that hold within a second on the host
+SETPOINT_WINDOW_S = 4.0    # s of enabled setpoints the decoding test fits
+# Far below what a wrong joint order (phase off by beta = 0.8 rad: ~0.5 rad),
+# sign (1.2 rad) or scale would give.
+POSITION_TOLERANCE = 0.1   # rad: send jitter (see GAIT) plus DBC resolution 1e-4
+VELOCITY_TOLERANCE = 0.1   # rad/s: 2*alpha*omega^2 = 0.6 rad/s^2 times the jitter
+# s, how late the emulator's 10 ms timer may run when the emulated CPU is saturated.
+SCHEDULING_SLACK_S = 0.25
+
+
+# -- the bus log ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Logged:
+    timestamp: float     # s, kernel receive time (candump -L)
+    name: str            # DBC message name
+    signals: dict        # cantools-decoded, raw enum values
+
+
+def bus_log(candump, since: float = 0.0) -> list[Logged]:
+    """The frames candump has printed so far (at or after ``since``), decoded from the DBC."""
+    frames = []
+    for msg in can.CanutilsLogReader(io.StringIO(candump.output())):
+        if msg.timestamp < since or msg.is_error_frame:
+            continue
+        try:
+            message = DB.get_message_by_frame_id(msg.arbitration_id)
+        except KeyError:
+            continue       # the frames the tests inject on purpose
+        if len(msg.data) != message.length:
+            continue
+        frames.append(Logged(msg.timestamp, message.name,
+                             message.decode(msg.data, decode_choices=False)))
+    return frames
+
+
+def setpoints_per_sync(frames: list[Logged]):
+    """(SYNC times s, SYNC counters, q rad, dq rad/s) of every complete set of SETPOINT frames."""
+    times, counters, q, dq = [], [], [], []
+    pending = {}
+    for frame in frames:
+        if frame.name.startswith('SETPOINT_'):
+            pending[frame.name] = frame.signals
+        elif frame.name == 'SYNC':
+            if len(pending) == len(proto.SETPOINT_IDS):
+                values = {k: v for signals in pending.values() for k, v in signals.items()}
+                times.append(frame.timestamp)
+                counters.append(frame.signals['SYNC_COUNTER'])
+                q.append([values[f'JOINT_{j}_POSITION'] for j in range(1, N_JOINTS + 1)])
+                dq.append([values[f'JOINT_{j}_VELOCITY'] for j in range(1, N_JOINTS + 1)])
+            pending = {}
+    return np.array(times), np.array(counters), np.array(q), np.array(dq)
+
+
+def fit_gait_time_offset(times, q_sent, params: SerpenoidParams) -> float:
+    """s added to ``times`` that best matches serpenoid(times + offset) to ``q_sent``.
+
+    The gait's phase origin is its own; one offset for all joints and samples.
+    A grid over one period finds the basin, scipy refines it.
+    """
+    def cost(offset):
+        q, _, _ = serpenoid(times + offset, params, N_JOINTS)
+        return float(np.sum((q - q_sent) ** 2))
+
+    grid = np.linspace(0.0, params.period, 241)
+    best = grid[int(np.argmin([cost(t) for t in grid]))]
+    step = grid[1] - grid[0]
+    return minimize_scalar(cost, bounds=(best - step, best + step), method='bounded').x
+
+
+def status_states(frames: list[Logged], node: int):
+    """(time s, ModuleState) of every STATUS_n frame of module ``node``."""
+    return [(f.timestamp, proto.ModuleState(f.signals['STATE']))
+            for f in frames if f.name == f'STATUS_{node}']
+
+
+def cansend(frame: str) -> None:
+    subprocess.run(['cansend', CHANNEL, frame], check=True, timeout=30)
+
+
+def encoded(name: str, signals: dict) -> str:
+    """``cansend`` text of DBC message ``name`` with ``signals`` (encoded by cantools)."""
+    message = DB.get_message_by_name(name)
+    return f'{message.frame_id:03X}#{message.encode(signals).hex().upper()}'
+
+
+# -- the stack ------------------------------------------------------------------------------
+@dataclass
+class Stack:
+    candump: object
+    emulator: object
+    bridge: object
+    gait: object
+
+    def log_tails(self, lines: int = 25) -> str:
+        """The last lines each node printed, for failure messages."""
+        return ''.join(f'\n--- {name} ---\n' + ''.join(
+            getattr(self, name).output().splitlines(True)[-lines:])
+            for name in ('emulator', 'bridge', 'gait'))
+
+
+@pytest.fixture(scope='module')
+def stack(root_conftest, vcan_ros_settings):
+    """candump, module_emulator, bridge_node (auto_enable off) and gait_node, all up."""
+    root = root_conftest
+    env = {**os.environ, **vcan_ros_settings}
+
+    def launch(package, executable, params, niceness=0):
+        ros_args = [a for k, v in params.items() for a in ('-p', f'{k}:={root.format_parameter(v)}')]
+        command = [str(root.installed_executable(package, executable)), '--ros-args', *ros_args]
+        process = root.NodeProcess(command, env)
+        os.setpriority(os.PRIO_PROCESS, process.proc.pid, niceness)
+        return process
+
+    # stdbuf: candump's stdout is a pipe, which stdio would buffer in 4 KiB blocks.
+    processes = [root.NodeProcess(['stdbuf', '-oL', 'candump', '-L', CHANNEL], env)]
+    try:
+        processes.append(launch('snake_hw_bridge', 'module_emulator', EMULATOR_PARAMS))
+        processes.append(launch('snake_hw_bridge', 'bridge_node', BRIDGE_PARAMS,
+                                HOST_SIDE_NICENESS))
+        processes.append(launch('snake_gait', 'gait_node', GAIT_PARAMS, HOST_SIDE_NICENESS))
+        candump, emulator, bridge, gait = processes
+        emulator.wait_for_output(rf'module_emulator: {len(NODE_IDS)} modules', STARTUP_S)
+        gait.wait_for_output(rf'gait_node: {N_JOINTS} joints', STARTUP_S)
+        for node in NODE_IDS:
+            bridge.wait_for_output(rf'module {node} \(\w+\) reporting', STARTUP_S)
+        yield Stack(candump, emulator, bridge, gait)
+    finally:
+        for process in reversed(processes):
+            process.stop()
+
+
+class Probe:
+    """What the test's ROS node sees: joint states and the latest diagnostics."""
+
+    def __init__(self, ros_node, stack: Stack):
+        self.node = ros_node
+        self.stack = stack
+        self.joint_states = ros_node.collect(JointState, interface.JOINT_STATES_TOPIC,
+                                             qos=qos_profile_sensor_data)
+        self.statuses: dict[str, DiagnosticStatus] = {}
+        ros_node.create_subscription(DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
+                                     self._on_diagnostics, 50)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        self.statuses.update({s.name: s for s in msg.status})
+
+    def values(self, name: str) -> dict:
+        return {kv.key: kv.value for kv in self.statuses[name].values}
+
+    def wait(self, predicate, what: str, timeout: float = WAIT_S) -> None:
+        def holds():
+            try:
+                return predicate()
+            except KeyError:     # a status not received yet
+                return False
+        assert self.node.spin_until(holds, timeout), \
+            f'{what} (within {timeout} s){self.stack.log_tails()}'
+
+    def wait_for_new_diagnostics(self, name: str) -> None:
+        """Forget ``name`` and wait until it is published again."""
+        self.statuses.pop(name, None)
+        self.wait(lambda: name in self.statuses, f'a new {name!r}')
+
+    def emulated_states(self) -> set:
+        """The states the emulated modules report (None: not heard from yet)."""
+        statuses = [self.statuses.get(f'module_emulator: module {n}') for n in NODE_IDS]
+        return {s.message if s else None for s in statuses}
+
+    def bridge_state(self) -> str | None:
+        """The bridge's state ('enabled', 'fault', ...; None: not heard from yet)."""
+        status = self.statuses.get('bridge_node: bridge')
+        return {kv.key: kv.value for kv in status.values}['state'] if status else None
+
+    def call(self, srv_type, service: str, request):
+        return self.node.call(srv_type, service, request, timeout=WAIT_S)
+
+
+@pytest.fixture
+def probe(ros_node, stack) -> Probe:
+    return Probe(ros_node, stack)
+
+
+@pytest.fixture
+def enabled(stack, probe) -> Stack:
+    """The stack with every emulated module ENABLED (enabled again after earlier tests)."""
+    def all_enabled():
+        return (probe.emulated_states() == {proto.ModuleState.ENABLED.name}
+                and probe.bridge_state() == 'enabled')
+
+    deadline = time.monotonic() + WAIT_S
+    while not all_enabled():
+        # Enabling may be refused while the emulated CPU lags (a module sees no fresh
+        # heartbeat); the operator's answer, and ours, is to enable again.
+        response = probe.call(SetBool, '/bridge_node/enable', SetBool.Request(data=True))
+        probe.node.spin_until(all_enabled, 5.0)
+        assert time.monotonic() < deadline, (
+            f'modules not enabled: {probe.emulated_states()}, last answer '
+            f'{response.message!r}{stack.log_tails()}')
+    return stack
+
+
+# -- the tests, in order --------------------------------------------------------------------
+def test_joint_states_come_back_for_all_nine_modules(enabled, probe):
+    probe.wait(lambda: len(probe.joint_states) >= 20, '20 joint states')
+    names = list(DESCRIPTION.joint_names)
+    recent = probe.joint_states[-20:]
+    for msg in recent:
+        assert list(msg.name) == names
+        assert len(msg.position) == len(msg.velocity) == len(msg.effort) == N_JOINTS
+        assert np.all(np.isfinite([msg.position, msg.velocity, msg.effort]))
+    positions = np.array([m.position for m in recent])
+    # The joints follow the gait: all of them move, none beyond its amplitude.
+    assert np.all(np.ptp(positions, axis=0) > 0.05), (
+        f'{positions}\n{probe.values("bridge_node: bridge")}{enabled.log_tails()}')
+    assert np.max(np.abs(positions)) < GAIT.joint_amplitude + 0.1
+
+    # All nine modules, the head (no joint) included, report to the bridge and are OK.
+    probe.wait_for_new_diagnostics('bridge_node: bridge')
+    probe.wait_for_new_diagnostics(f'bridge_node: module {NODE_IDS[-1]} (head)')
+    for k, node in enumerate(NODE_IDS):
+        label = f'module {node} ({names[k]})' if k < N_JOINTS else f'module {node} (head)'
+        status = probe.statuses[f'bridge_node: {label}']
+        assert status.level == DiagnosticStatus.OK, (label, status.message)
+        assert probe.values(f'bridge_node: {label}')['state'] == 'ENABLED'
+    assert probe.bridge_state() == 'enabled'
+
+
+def test_candump_log_decodes_to_the_gait_setpoints(enabled, probe):
+    start = time.time()
+    probe.wait(lambda: len(setpoints_per_sync(bus_log(enabled.candump, start))[0])
+               >= SETPOINT_WINDOW_S * CONTROL_RATE_HZ, f'{SETPOINT_WINDOW_S} s of setpoints')
+    frames = bus_log(enabled.candump, start)
+    times, counters, q_sent, dq_sent = setpoints_per_sync(frames)
+
+    # Every control cycle: four SETPOINT frames, then SYNC with the next counter.
+    assert np.all(np.diff(counters) % 256 == 1), counters
+    # The setpoints are the gait's serpenoid (joint order, sign, scale, phase lag
+    # beta and velocity feed-forward), up to one time offset for its phase origin.
+    t0 = times[0]
+    offset = fit_gait_time_offset(times - t0, q_sent, GAIT)
+    q, dq, _ = serpenoid(times - t0 + offset, GAIT, N_JOINTS)
+    assert np.max(np.abs(q_sent - q)) < POSITION_TOLERANCE, np.abs(q_sent - q).max(axis=0)
+    assert np.max(np.abs(dq_sent - dq)) < VELOCITY_TOLERANCE, np.abs(dq_sent - dq).max(axis=0)
+    assert np.ptp(q_sent, axis=0).min() > GAIT.joint_amplitude    # over 4 s at 1 rad/s
+
+    # Every servo module answers the SYNCs with FEEDBACK echoing the counter.
+    for node in SERVO_NODE_IDS:
+        echoes = {f.signals['SYNC_ECHO'] for f in frames if f.name == f'FEEDBACK_{node}'}
+        assert len(echoes & set(counters)) >= 0.8 * len(counters), (node, sorted(echoes))
+
+
+def test_malformed_frames_are_reported_and_ignored(enabled, probe):
+    bus = 'bridge_node: can bus'
+    probe.wait_for_new_diagnostics(bus)
+    before = probe.values(bus)
+    cansend(f'{proto.feedback_id(3):03X}#0102')     # FEEDBACK_3 is 8 bytes, not 2
+    cansend('7F0#DEADBEEF')                         # no such id in the DBC
+
+    def counted():
+        values = probe.values(bus)
+        return (int(values['rx_wrong_length']) > int(before['rx_wrong_length'])
+                and int(values['rx_unknown_id']) > int(before['rx_unknown_id']))
+    probe.wait(counted, 'malformed frames counted')
+    assert int(probe.values(bus)['rx_wrong_length']) == int(before['rx_wrong_length']) + 1
+    assert int(probe.values(bus)['rx_unknown_id']) == int(before['rx_unknown_id']) + 1
+    status = probe.statuses[bus]      # the message that counted them warns about them
+    assert status.level == DiagnosticStatus.WARN and 'malformed' in status.message, status
+    # Nothing else changed: the bridge runs on, enabled, publishing joint states.
+    received = len(probe.joint_states)
+    probe.wait(lambda: len(probe.joint_states) >= received + 5, 'joint states go on')
+    assert enabled.bridge.proc.poll() is None
+    assert probe.bridge_state() == 'enabled'
+
+
+def test_fault_frame_is_reported_and_stops_the_robot(enabled, probe):
+    node, joint = SERVO_NODE_IDS[3], DESCRIPTION.joint_names[3]
+    cansend(encoded(f'STATUS_{node}', {
+        'BUS_VOLTAGE': 24.0, 'TEMPERATURE': 30.0,
+        'FAULT_CODE': int(proto.FaultCode.OVERCURRENT), 'STATE': int(proto.ModuleState.FAULT)}))
+    bridge = 'bridge_node: bridge'
+    probe.wait(lambda: probe.bridge_state() == 'fault', 'bridge in fault')
+    assert probe.statuses[bridge].level == DiagnosticStatus.ERROR
+    assert f'module {node} ({joint}) fault OVERCURRENT' in probe.values(bridge)['reason']
+    enabled.bridge.wait_for_output(rf'module {node} \({joint}\) fault OVERCURRENT', WAIT_S)
+    # The bridge disabled every module (ENABLE 0) and stays up.
+    probe.wait(lambda: probe.emulated_states() == {proto.ModuleState.DISABLED.name},
+               'emulated modules disabled')
+    assert enabled.bridge.proc.poll() is None
+
+
+def test_emergency_stop_reaches_all_modules(enabled, probe):
+    requested = time.time()
+    response = probe.call(Trigger, '/bridge_node/emergency_stop', Trigger.Request())
+    assert response.success, response.message
+    probe.wait(lambda: probe.emulated_states() == {proto.ModuleState.ESTOP.name},
+               'every emulated module in ESTOP')
+    for node in NODE_IDS:
+        enabled.emulator.wait_for_output(rf'module {node} e-stop', WAIT_S)
+
+    def stopped_on_the_bus():
+        frames = bus_log(enabled.candump, requested)
+        return all(any(s is proto.ModuleState.ESTOP for _, s in status_states(frames, n))
+                   for n in NODE_IDS)
+    probe.wait(stopped_on_the_bus, 'STATUS frames in ESTOP from every module')
+    frames = bus_log(enabled.candump, requested)
+    estops = [f for f in frames if f.name == 'ESTOP']
+    assert estops and estops[0].signals['ESTOP_SOURCE'] == proto.EstopSource.OPERATOR
+    first_stop = min(t for n in NODE_IDS for t, s in status_states(frames, n)
+                     if s is proto.ModuleState.ESTOP)
+    assert estops[0].timestamp <= first_stop
+    assert probe.bridge_state() == 'estop'
+
+
+def test_killing_the_bridge_stops_the_modules_on_their_watchdog(enabled, probe):
+    """Last: the bridge dies without a safe stop, the modules' firmware watchdog acts."""
+    killed = time.time()
+    enabled.bridge.proc.send_signal(signal.SIGKILL)
+    enabled.bridge.proc.wait(WAIT_S)
+    for node in NODE_IDS:
+        enabled.emulator.wait_for_output(rf'module {node} watchdog stop', WAIT_S)
+
+    frames = bus_log(enabled.candump, killed - 1.0)
+    last_heartbeat = max(f.timestamp for f in frames if f.name == 'HOST_HEARTBEAT')
+    assert last_heartbeat <= killed + proto.HEARTBEAT_PERIOD_S + SCHEDULING_SLACK_S
+    # SIGKILL: no safe stop from the bridge, so no ENABLE 0 after its last heartbeat.
+    assert not [f for f in frames if f.name == 'ENABLE' and f.timestamp > last_heartbeat - 0.1]
+    delays = {}
+    for node in NODE_IDS:
+        states = status_states(frames, node)
+        stopped = min(t for t, s in states if s is proto.ModuleState.WATCHDOG_STOP)
+        # Not before the watchdog timeout: the module still reported ENABLED until then.
+        assert stopped >= last_heartbeat + EMULATOR_WATCHDOG_S, (node, states)
+        delays[node] = stopped - killed
+    # The documented bound (last heartbeat up to one period old, the watchdog
+    # timeout, one firmware tick) with this emulator's timeout, plus the STATUS
+    # period that makes the stop visible on the bus and the emulated CPU's delay.
+    bound = (proto.WATCHDOG_STOP_BOUND_S - proto.FIRMWARE_WATCHDOG_TIMEOUT_S + EMULATOR_WATCHDOG_S
+             + proto.STATUS_PERIOD_S + SCHEDULING_SLACK_S)
+    print(f'watchdog stops on the bus {min(delays.values()):.3f}..'
+          f'{max(delays.values()):.3f} s after SIGKILL (bound {bound:.3f} s)')
+    assert max(delays.values()) <= bound, delays
