@@ -212,16 +212,25 @@ def ros_node(ros_env):
                 return self.spin_until(lambda: entity.get_subscription_count() > 0, timeout)
             return self.spin_until(lambda: entity.get_publisher_count() > 0, timeout)
 
-        def call(self, srv_type, service: str, request, timeout: float = 10.0):
-            """Call a service, waiting for it first; raise TimeoutError on no answer."""
+        def call(self, srv_type, service: str, request, timeout: float = 10.0,
+                 attempts: int = 2):
+            """Call a service, waiting for it first; raise TimeoutError on no answer.
+
+            A request sent just after discovery can lose its response (Fast DDS:
+            "failed to send response (timeout)" while the client's response reader
+            is not matched yet), so an unanswered call is sent again, up to
+            ``attempts`` times. Only for idempotent requests, as all of ours are.
+            """
             client = self.create_client(srv_type, service)
             try:
                 if not self.spin_until(client.service_is_ready, timeout):
                     raise TimeoutError(f'service {service} not available')
-                future = client.call_async(request)
-                if not self.spin_until(future.done, timeout):
-                    raise TimeoutError(f'service {service} did not answer')
-                return future.result()
+                for _ in range(attempts):
+                    future = client.call_async(request)
+                    if self.spin_until(future.done, timeout):
+                        return future.result()
+                    client.remove_pending_request(future)
+                raise TimeoutError(f'service {service} did not answer {attempts} requests')
             finally:
                 self.destroy_client(client)
 

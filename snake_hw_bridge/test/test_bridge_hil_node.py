@@ -45,8 +45,11 @@ def test_loopback_stack_with_the_dynamics_body_follows_a_trajectory(launch_node,
         point = JointTrajectoryPoint(positions=[target] * DESCRIPTION.n_joints)
         point.time_from_start.sec = seconds
         message.points.append(point)
-    publisher.publish(message)
-    stack.wait_for_output(r'module 8 enabled', 10.0)
+    # Published until the modules enable: a single message can be lost when it
+    # is sent just as the bridge's subscription matches (same pose every time).
+    ros_node.create_timer(0.2, lambda: publisher.publish(message))
+    assert ros_node.spin_until(lambda: 'module 8 enabled' in stack.output(), 20.0), \
+        stack.output()
     # The simulated body settles on the pose; the servos then need no torque.
     assert ros_node.spin_until(
         lambda: joint_states and all(abs(q - target) < 0.01 for q in joint_states[-1].position),
