@@ -76,7 +76,9 @@ def test_socketcan_round_trip_through_the_kernel_decodes_with_the_dbc(tmp_path):
     classified by the bridge's decoder (tests/vcan/socketcan_roundtrip.py)."""
     root = Path(__file__).resolve().parents[2]
     result = vm_run(sys.executable, str(Path(__file__).with_name('socketcan_roundtrip.py')),
-                    cwd=root, options=['--cached', '.venv', '--timeout', '200'])
+                    # No --cached: it serves from the root share, which the guest's
+                    # tmpfs hides for a checkout under /tmp; the work share serves all.
+                    cwd=root, options=['--workdir', str(root), '--timeout', '200'])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads(result.stdout.strip().splitlines()[-1])
     assert summary['frames_sent'] == len(cantools.database.load_file(str(protocol.DBC_PATH)).messages)
