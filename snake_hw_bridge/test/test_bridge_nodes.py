@@ -122,6 +122,17 @@ def test_loopback_stack_end_to_end(launch_node, ros_node):
             ('silent_modules', 'faulted_modules')]
     assert set_parameters(ros_node, '/module_emulator', parameters=none).successful
     stack.wait_for_output(r'module 5 fault cleared', 10.0)
+    # The bridge learns it from module 5's next STATUS frame: wait for its status to be OK
+    # (an enable before that is refused, rightly, with the fault as the reason).
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+
+    def module_5_level():
+        for array in reversed(diagnostics):
+            for status in array.status:
+                if status.name == 'bridge_node: module 5 (joint_5)':
+                    return status.level
+        return None
+    assert ros_node.spin_until(lambda: module_5_level() == DiagnosticStatus.OK, 15.0)
     stack.wait_for_output(r'(?s)joint_3\) stale.*module 3 \(joint_3\) reporting', 10.0)
 
     response = ros_node.call(Trigger, '/bridge_node/emergency_stop', Trigger.Request())
