@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
@@ -17,13 +17,28 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from .core.ramps import GaitSample
 
 
-def seconds_to_duration(seconds: float) -> Duration:
+def _split_ns(seconds: float) -> tuple[int, int]:
     nanoseconds = int(round(seconds * 1e9))
-    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+    return nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    sec, nanosec = _split_ns(seconds)
+    return Duration(sec=sec, nanosec=nanosec)
+
+
+def seconds_to_time(seconds: float) -> Time:
+    sec, nanosec = _split_ns(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def duration_to_seconds(duration: Duration) -> float:
     return duration.sec + duration.nanosec * 1e-9
+
+
+def time_to_seconds(stamp: Time) -> float:
+    """s; builtin_interfaces Time and Duration share the (sec, nanosec) layout."""
+    return duration_to_seconds(stamp)
 
 
 def sample_to_trajectory(sample: GaitSample, joint_names, stamp) -> JointTrajectory:

@@ -1,22 +1,14 @@
 """The one module of snake_hw_bridge that knows ROS message types."""
 from __future__ import annotations
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from snake_gait.conversions import duration_to_seconds, seconds_to_time, time_to_seconds
+
 from .core.bridge import JointStateSample
 from .core.diagnostics import DiagnosticItem
-
-
-def time_to_seconds(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def seconds_to_time(seconds: float) -> Time:
-    nanoseconds = int(round(seconds * 1e9))
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 def trajectory_fields(msg: JointTrajectory):
@@ -25,7 +17,7 @@ def trajectory_fields(msg: JointTrajectory):
     Rows keep their lengths as sent, so the core can reject a wrong-length point;
     a zero header stamp (None) means "start now".
     """
-    times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points]
+    times = [duration_to_seconds(p.time_from_start) for p in msg.points]
     positions = [list(p.positions) for p in msg.points]
     velocities = [list(p.velocities) for p in msg.points]
     stamp = time_to_seconds(msg.header.stamp)
