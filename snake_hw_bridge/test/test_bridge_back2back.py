@@ -204,10 +204,15 @@ class BridgeBackToBack:
         assert np.all(np.abs(state.efforts) <= DESCRIPTION.limits.torque)
         assert np.max(np.abs(state.efforts)) > 1e-3
         # The emulated joints follow the setpoints. A FEEDBACK answering SYNC k reports the
-        # joint after it moved one period towards setpoint k-1: compare with that one.
+        # joint after it moved one cycle towards setpoint k-1: compare with that one. The
+        # lag grows with the cycle gaps a loaded machine makes (median 0.007 rad idle,
+        # 0.02 rad with three busy processes on two cores, for a 1.1 rad motion), so the
+        # bound is relative to the motion; joints left straight miss it almost 5x.
         measured = feedback_per_sync(frames)
         commanded = np.array([q for q, _ in sent])[-len(measured):]    # both end at the last SYNC
-        assert np.median(np.abs(measured[1:] - commanded[:-1])) < 0.02
+        motion = np.ptp(commanded, axis=0).max()
+        assert np.median(np.abs(measured[1:] - commanded[:-1])) < 0.05 * motion
+        assert np.corrcoef(measured[1:].ravel(), commanded[:-1].ravel())[0, 1] > 0.98
 
     def test_all_modules_report_and_diagnostics_are_ok(self, make_rig):
         rig = reporting(make_rig(PATIENT))
