@@ -49,9 +49,9 @@ EMULATOR_PARAMETERS = [
     ParameterSpec('load_damping', 0.05, 'N*m*s/rad, viscous load on each servo (servo body)',
                   read_only=True, minimum=0.0, maximum=100.0),
     ParameterSpec('servo_substep_s', 5e-4,
-                  's, servo body: explicit integration sub-step (stable below ~5 ms); raise it '
-                  'only where the CPU is slow, e.g. an emulated VM', read_only=True,
-                  minimum=1e-5, maximum=5e-3),
+                  's, servo body: integration sub-step (backward Euler, stable at any step; '
+                  'accuracy falls above ~1 ms); raise it only where the CPU is slow, e.g. an '
+                  'emulated VM', read_only=True, minimum=1e-5, maximum=2e-2),
     ParameterSpec('body_model', BODY_MODELS[0],
                   f'{" or ".join(BODY_MODELS)}: each module a servo on a fixed load, or the '
                   'joints of one simulated snake (snake_sim, hardware-in-the-loop)', read_only=True),
@@ -62,6 +62,15 @@ EMULATOR_PARAMETERS = [
                   minimum=PHYSICS_RATE_RANGE_HZ[0], maximum=PHYSICS_RATE_RANGE_HZ[1]),
     ParameterSpec('diagnostics_period_s', 0.5, 's between /diagnostics messages',
                   read_only=True, minimum=0.05, maximum=60.0),
+    # The firmware's figures; a slow test machine (the vcan VM's emulated CPU) lengthens
+    # them to leave CPU to the bridge, with the bridge's timeouts to match.
+    ParameterSpec('tick_period_s', proto.EMULATOR_TICK_PERIOD_S,
+                  's between the firmware ticks that check the watchdog and send STATUS '
+                  '(lengthen only for a slow test machine)', read_only=True,
+                  minimum=1e-3, maximum=1.0),
+    ParameterSpec('status_period_s', proto.STATUS_PERIOD_S,
+                  "s between a module's STATUS frames (lengthen only for a slow test machine)",
+                  read_only=True, minimum=1e-3, maximum=10.0),
 ]
 
 
@@ -91,12 +100,13 @@ class EmulatorNode(CoreNode):
                          servo_substep_s=values['servo_substep_s'],
                          physics_rate_hz=values['physics_rate_hz'])
         self.core = EmulatorCore.open(self.config, self.description, faults, body=body,
-                                      watchdog_timeout_s=values['watchdog_timeout_s'])
+                                      watchdog_timeout_s=values['watchdog_timeout_s'],
+                                      status_period_s=values['status_period_s'])
         parameters.on_change(self, specs, lambda v: faults_from(v).check(self.core.node_ids),
                              self._apply_parameters)
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
-        self.create_timer(proto.EMULATOR_TICK_PERIOD_S, self._on_tick)
+        self.create_timer(values['tick_period_s'], self._on_tick)
         self.create_timer(values['diagnostics_period_s'], self._publish_diagnostics)
         self.get_logger().info(
             f'module_emulator: {len(self.core.node_ids)} modules (nodes '

@@ -6,6 +6,12 @@ bus (:class:`TestBridgeBackToBackVirtual`); the vcan VM re-runs it on SocketCAN
 by subclassing with ``INTERFACE = 'socketcan'`` and ``CHANNEL = 'vcan0'``
 (like python-can's test/back2back_test.py). A monitor bus records every frame;
 the test decodes them with cantools from the DBC, not with the code under test.
+
+Durations are written for this machine; ``TIME_SCALE`` stretches all of them
+(control period, timeouts, waits, run lengths, the gait's time axis) for a bus
+on a much slower CPU: the vcan VM's software-emulated one runs a bridge plus
+emulator cycle in ~65 ms instead of ~1 ms. What the kernel times stays as it is
+(the 20 ms BCM heartbeat, the emulator's 0.1 s STATUS period).
 """
 from __future__ import annotations
 
@@ -33,7 +39,7 @@ NAMES = DESCRIPTION.joint_names
 N_JOINTS = DESCRIPTION.n_joints
 DB = cantools.database.load_file(str(proto.DBC_PATH))
 # Short command timeouts keep the suite fast; feedback timeouts are long enough that a
-# loaded machine (2 cores shared) does not make modules stale by accident.
+# loaded machine (2 cores shared) does not make modules stale by accident. Unscaled.
 FAST = BridgeSettings(command_timeout_s=0.1, disable_timeout_s=0.3, feedback_timeout_cycles=40,
                       status_timeout_s=2.0)
 PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
@@ -73,6 +79,35 @@ def setpoints_per_sync(frames):
     return result
 
 
+def scaled_settings(settings: BridgeSettings, time_scale: float) -> BridgeSettings:
+    """``settings`` with the control period and every timeout ``time_scale`` times longer
+    (feedback_timeout_cycles counts cycles, so it scales with the period)."""
+    return dataclasses.replace(
+        settings, control_rate_hz=settings.control_rate_hz / time_scale,
+        command_timeout_s=settings.command_timeout_s * time_scale,
+        disable_timeout_s=settings.disable_timeout_s * time_scale,
+        status_timeout_s=settings.status_timeout_s * time_scale)
+
+
+class ScaledRig(LoopbackRig):
+    """A LoopbackRig whose ``run_for``/``run_until`` durations are ``time_scale`` times
+    longer; ``scaled(s)`` stretches any other duration of a test the same way."""
+
+    def __init__(self, *args, time_scale: float = 1.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.time_scale = time_scale
+
+    def scaled(self, seconds: float) -> float:
+        return seconds * self.time_scale
+
+    def run_until(self, predicate, timeout_s: float) -> bool:
+        return super().run_until(predicate, self.scaled(timeout_s))
+
+    def run_for(self, duration_s: float) -> None:
+        end = time.monotonic() + self.scaled(duration_s)
+        super().run_until(lambda: time.monotonic() >= end, self.scaled(duration_s) + 1.0)
+
+
 def ramped_gait(duration_s: float, points_per_s: int = 50):
     """(times s, q rad, dq rad/s) of the gait generator starting from straight, as the
     gait node streams it: the paper's shape, slowed to omega = 1 rad/s so that a loaded
@@ -105,7 +140,7 @@ def feedback_per_sync(frames):
 
 def wait_for_frame(rig, name, signals, timeout_s=WAIT_S) -> bool:
     """Wait until the monitor sees frame ``name`` with ``signals``, without stepping."""
-    deadline = time.monotonic() + timeout_s
+    deadline = time.monotonic() + rig.scaled(timeout_s)
     while time.monotonic() < deadline:
         if (name, signals) in decoded(rig.monitored(), name):
             return True
@@ -116,7 +151,7 @@ def wait_for_frame(rig, name, signals, timeout_s=WAIT_S) -> bool:
 def constant_trajectory(rig, q, duration_s=5.0):
     now = time.monotonic()
     points = [list(q), list(q)]
-    rig.bridge.set_trajectory(NAMES, [0.0, duration_s], points, [[], []], now, now)
+    rig.bridge.set_trajectory(NAMES, [0.0, rig.scaled(duration_s)], points, [[], []], now, now)
 
 
 def reporting(rig):
@@ -132,6 +167,7 @@ class BridgeBackToBack:
     CHANNEL = None              # None: a fresh virtual channel per rig
     BITRATE = 1_000_000
     CAN_INJECT_ERROR_FRAMES = True   # the monitor can send error frames on this bus
+    TIME_SCALE = 1.0            # every duration of the suite times this (see the docstring)
 
     def bus_config(self) -> BusConfig:
         if self.CHANNEL is None:
@@ -144,8 +180,12 @@ class BridgeBackToBack:
 
         def make(settings: BridgeSettings = FAST, faults: FaultInjection | None = None,
                  watchdog_timeout_s: float = PATIENT_FIRMWARE_S):
-            rig = LoopbackRig(self.bus_config(), DESCRIPTION, settings, faults,
-                              watchdog_timeout_s=watchdog_timeout_s)
+            scale = self.TIME_SCALE
+            if faults is not None:
+                faults = dataclasses.replace(faults, reply_delay_s=faults.reply_delay_s * scale)
+            rig = ScaledRig(self.bus_config(), DESCRIPTION, scaled_settings(settings, scale),
+                            faults, watchdog_timeout_s=watchdog_timeout_s * scale,
+                            time_scale=scale)
             rigs.append(rig)
             return rig
         yield make
@@ -169,7 +209,9 @@ class BridgeBackToBack:
     # -- the data path ------------------------------------------------------------------
     def test_gait_trajectory_reaches_the_bus_and_feedback_comes_back(self, make_rig):
         rig = reporting(make_rig(PATIENT))
-        times, q, dq = ramped_gait(duration_s=1.0)
+        # The gait keeps its speed (a slower one would need smaller torques than the
+        # checks below resolve); it lasts as long as the stretched run.
+        times, q, dq = ramped_gait(duration_s=rig.scaled(1.0))
         rig.monitored()
         start = time.monotonic()
         trajectory = rig.bridge.set_trajectory(NAMES, times, q, dq, start, start)
@@ -202,7 +244,11 @@ class BridgeBackToBack:
             assert state.velocities[k] == pytest.approx(frame['VELOCITY'], abs=1e-9)
             assert state.efforts[k] == pytest.approx(frame['TORQUE'], abs=1e-9)
         assert np.all(np.abs(state.efforts) <= DESCRIPTION.limits.torque)
-        assert np.max(np.abs(state.efforts)) > 1e-3
+        torques = [signals['TORQUE'] for _, signals in decoded(frames, 'FEEDBACK_')]
+        if rig.time_scale == 1.0:
+            assert np.max(np.abs(torques)) > 1e-3
+        # else: with a stretched period the servos (time constant 22 ms) have settled at
+        # every SYNC, where their torque rounds to 0 at the DBC's 1e-3 N*m.
         # The emulated joints follow the setpoints. A FEEDBACK answering SYNC k reports the
         # joint after it moved one cycle towards setpoint k-1: compare with that one. The
         # lag grows with the cycle gaps a loaded machine makes (median 0.007 rad idle,
@@ -232,7 +278,7 @@ class BridgeBackToBack:
         now = time.monotonic()
         bridge.set_trajectory(NAMES, [0.0, 0.05], [list(q), list(q)], [[], []], now, now)
         assert rig.run_until(lambda: bridge.state is BridgeState.HOLDING, WAIT_S)
-        assert time.monotonic() - now >= FAST.command_timeout_s
+        assert time.monotonic() - now >= bridge.settings.command_timeout_s
         hold = bridge.last_setpoints[0]         # on the way to q, or q if there already
         rig.monitored()
         rig.run_for(0.05)
@@ -241,7 +287,7 @@ class BridgeBackToBack:
         assert held and all(np.allclose(qs, hold, atol=1e-4) and not np.any(dqs)
                             for qs, dqs in held)
         assert rig.run_until(lambda: bridge.state is BridgeState.DISABLED, WAIT_S)
-        assert time.monotonic() - now >= FAST.disable_timeout_s
+        assert time.monotonic() - now >= bridge.settings.disable_timeout_s
         assert 'command timeout' in bridge.reason
         frames += rig.monitored()
         assert ('ENABLE', {'ENABLE_COMMAND': 0}) in decoded(frames, 'ENABLE')
@@ -256,8 +302,8 @@ class BridgeBackToBack:
         rig.emulator.set_faults(FaultInjection(silent=frozenset({3})))
         start = time.monotonic()
         assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
-        limit_s = FAST.feedback_timeout_cycles * FAST.period_s
-        assert limit_s <= time.monotonic() - start < limit_s + 0.5
+        limit_s = bridge.settings.feedback_timeout_cycles * bridge.settings.period_s
+        assert limit_s <= time.monotonic() - start < limit_s + rig.scaled(0.5)
         assert 'module 3 (joint_3) stale' in bridge.reason
         item = {i.name: i for i in bridge.diagnostics(time.monotonic())}['module 3 (joint_3)']
         assert item.level is Level.ERROR and 'stale' in item.message
@@ -305,15 +351,18 @@ class BridgeBackToBack:
         rig.bridge.notifier.stop()
         rig.bridge.bus.shutdown()
         died = time.monotonic()
-        deadline = died + 2.0
+        deadline = died + rig.scaled(2.0)
         while time.monotonic() < deadline and any(
                 s is not proto.ModuleState.WATCHDOG_STOP for s in rig.emulator.states.values()):
             rig.emulator.tick()
             time.sleep(proto.EMULATOR_TICK_PERIOD_S)
         elapsed = time.monotonic() - died
         assert all(s is proto.ModuleState.WATCHDOG_STOP for s in rig.emulator.states.values())
-        assert proto.FIRMWARE_WATCHDOG_TIMEOUT_S - proto.HEARTBEAT_PERIOD_S <= elapsed \
-            <= proto.WATCHDOG_STOP_BOUND_S + 0.15      # slack for a loaded test machine
+        # Unscaled: the documented bound proto.WATCHDOG_STOP_BOUND_S, plus slack for a
+        # loaded test machine.
+        timeout_s = rig.emulator.watchdog_timeout_s
+        assert timeout_s - proto.HEARTBEAT_PERIOD_S <= elapsed \
+            <= proto.HEARTBEAT_PERIOD_S + timeout_s + rig.scaled(proto.EMULATOR_TICK_PERIOD_S + 0.15)
         lines = [t for _, t in rig.emulator.events if t.endswith('watchdog stop')]
         assert len(lines) == len(rig.emulator.node_ids)
 
@@ -386,8 +435,14 @@ class BridgeBackToBack:
         rig = make_rig(faults=faults)
         rig.run_for(0.5)
         bridge = rig.bridge
-        for counter in ('rx_wrong_length', 'rx_out_of_range', 'rx_unknown_id'):
-            assert bridge.counts[counter] > 10, counter
+        # Each corrupted frame the emulator sent is counted, but the last cycle's or two
+        # still on their way.
+        sent = rig.emulator.counts
+        for counter, kind in (('rx_wrong_length', 'truncated'), ('rx_out_of_range', 'out_of_range'),
+                              ('rx_unknown_id', 'unused_id')):
+            assert sent[f'corrupted_{kind}'] > 3, kind
+            assert sent[f'corrupted_{kind}'] - 2 <= bridge.counts[counter] \
+                <= sent[f'corrupted_{kind}'], (counter, bridge.counts[counter], sent)
         items = {i.name: i for i in bridge.diagnostics(time.monotonic())}
         assert items['module 2 (joint_2)'].level in (Level.STALE, Level.ERROR)
         delayed = items['module 4 (joint_4)']
@@ -407,6 +462,17 @@ class BridgeBackToBack:
         assert dict(item.values)['temperature_c'] == '95.0'
         ok, message = bridge.enable(True, time.monotonic())
         assert not ok and 'OVERTEMPERATURE' in message
+
+    def test_a_fault_report_superseded_within_one_cycle_still_stops_the_robot(self, enabled):
+        rig, bridge = enabled, enabled.bridge
+        protocol = bridge.protocol
+        # Both read in the same cycle: the OK one is newer, the fault must not be lost.
+        rig.inject(protocol.status_frame(4, 24.0, 30.0, proto.FaultCode.OVERCURRENT,
+                                         proto.ModuleState.FAULT))
+        rig.inject(protocol.status_frame(4, 24.0, 30.0, proto.FaultCode.NONE,
+                                         proto.ModuleState.ENABLED))
+        assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
+        assert 'module 4 (joint_4) fault OVERCURRENT' in bridge.reason
 
     def test_bus_off_is_reported_and_recovered(self, enabled):
         if not self.CAN_INJECT_ERROR_FRAMES:
@@ -436,13 +502,18 @@ class BridgeBackToBack:
         monkeypatch.setattr(bridge.bus, 'send', enobufs)
         syncs = bridge.counts['tx_frames']
         worst = 0.0
-        for _ in range(50):
+        # Fewer cycles than the feedback timeout (no SYNC, no feedback): the bridge stays
+        # ENABLED throughout, with a fresh trajectory every cycle, however slow the CPU.
+        cycles = FAST.feedback_timeout_cycles * 3 // 4
+        for _ in range(cycles):
+            constant_trajectory(rig, np.zeros(N_JOINTS))
             start = time.perf_counter()
             rig.cycle()
             worst = max(worst, time.perf_counter() - start)
-        assert worst < 0.5       # blocking would be forever; this is scheduling noise
-        assert bridge.health.tx_queue_full >= 50 and bridge.counts['tx_frames'] == syncs
-        assert bridge.counts['cycles_without_sync'] >= 50
+        assert bridge.state is BridgeState.ENABLED
+        assert worst < rig.scaled(0.5)     # blocking would be forever; this is scheduling noise
+        assert bridge.health.tx_queue_full >= cycles and bridge.counts['tx_frames'] == syncs
+        assert bridge.counts['cycles_without_sync'] == cycles
         bus = {i.name: i for i in bridge.diagnostics(time.monotonic())}['can bus']
         assert bus.level is Level.WARN and 'transmit queue full' in bus.message
         monkeypatch.setattr(bridge.bus, 'send', real_send)

@@ -18,6 +18,7 @@ import os
 import signal
 import subprocess
 import time
+import weakref
 from dataclasses import dataclass
 
 import can
@@ -52,10 +53,16 @@ DIAGNOSTICS = {'diagnostics_period_s': 1.0}
 # CPU answers its 50 heartbeats a second up to several 100 ms late; the 0.1 s
 # figure is checked by the back-to-back suite on vcan0 (test_vcan_back2back.py).
 EMULATOR_WATCHDOG_S = 2.0
-# The servo body's explicit sub-step: 0.5 ms by default; 5 ms (still inside the
-# ~5.3 ms stability limit kd/J) keeps the emulator's CPU within reach of TCG.
+# The firmware's sub-step, tick and STATUS period are 0.5 ms, 10 ms and 0.1 s; at those
+# the emulator took 60-90 % of an emulated CPU with the bridge disabled (py-spy: the
+# servo integration on the 100 Hz tick, and 90 STATUS frames a second that the bridge
+# decodes too). 10 ms sub-steps (backward Euler, stable at any step; the gait is slow),
+# a 50 ms tick and a 0.5 s STATUS period leave the emulated CPUs to the stack.
+EMULATOR_STATUS_PERIOD_S = 0.5
+EMULATOR_TICK_PERIOD_S = 0.05
 EMULATOR_PARAMS = {**BUS, **DIAGNOSTICS, 'watchdog_timeout_s': EMULATOR_WATCHDOG_S,
-                   'servo_substep_s': 5e-3}
+                   'servo_substep_s': 1e-2, 'tick_period_s': EMULATOR_TICK_PERIOD_S,
+                   'status_period_s': EMULATOR_STATUS_PERIOD_S}
 BRIDGE_PARAMS = {**BUS, **DIAGNOSTICS, 'control_rate_hz': CONTROL_RATE_HZ, 'auto_enable': False,
                  'feedback_timeout_cycles': 50, 'status_timeout_s': 5.0,
                  'command_timeout_s': 3.0, 'disable_timeout_s': 8.0}
@@ -64,16 +71,22 @@ BRIDGE_PARAMS = {**BUS, **DIAGNOSTICS, 'control_rate_hz': CONTROL_RATE_HZ, 'auto
 GAIT = SerpenoidParams(alpha=0.3, beta=0.8, gamma=0.0, omega=1.0)
 GAIT_PARAMS = {'alpha': GAIT.alpha, 'beta': GAIT.beta, 'gamma': GAIT.gamma,
                'omega': GAIT.omega, 'rate_hz': 2.0, 'horizon_s': 3.0, 'horizon_points': 16}
-# The emulated modules stand for microcontrollers of their own: the host side
-# (bridge, gait) yields the one emulated CPU to them.
+# The emulated modules stand for microcontrollers of their own: they get the emulated
+# CPUs first (the guest runs as root), and the host side (bridge, gait) yields to the
+# test process and candump. With all at niceness 0 the emulator answered up to 0.9 s
+# late while a test's probe node was being discovered.
+EMULATOR_NICENESS = -10
 HOST_SIDE_NICENESS = 5
 STARTUP_S = 300.0     # s, deadline for a node to start (15-30 s when the host is quiet)
 WAIT_S = 60.0         # s, deadline for conditions that hold within a second on the host
 SETPOINT_WINDOW_S = 4.0    # s of enabled setpoints the decoding test fits
 # Far below what a wrong joint order (phase off by beta = 0.8 rad: ~0.5 rad),
-# sign (1.2 rad) or scale would give.
-POSITION_TOLERANCE = 0.1   # rad: send jitter (see GAIT) plus DBC resolution 1e-4
-VELOCITY_TOLERANCE = 0.1   # rad/s: 2*alpha*omega^2 = 0.6 rad/s^2 times the jitter
+# sign (1.2 rad) or scale would give: the bridge's interpolation between the gait's
+# points 0.2 s apart (~3e-3) plus DBC resolution 1e-4.
+SHAPE_TOLERANCE = 0.01             # rad
+SHAPE_VELOCITY_TOLERANCE = 0.02    # rad/s
+SEND_JITTER_S = 0.3   # s, sampling to SYNC on the bus, niced bridge on the emulated CPU
+MAX_FIT_SHIFT_S = 1.0  # s, the per-SYNC instant is searched this far around the fit
 # s, how late the emulator's 10 ms timer may run when the emulated CPU is saturated.
 SCHEDULING_SLACK_S = 0.25
 
@@ -86,11 +99,19 @@ class Logged:
     signals: dict        # cantools-decoded, raw enum values
 
 
+# candump process -> (characters of its output decoded so far, the frames decoded).
+# Decoding is incremental: the tests poll the log, and re-decoding all of it on every
+# poll took seconds of the emulated CPU that the modules' emulator needs.
+_decoded_logs: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def bus_log(candump, since: float = 0.0) -> list[Logged]:
     """The frames candump has printed so far (at or after ``since``), decoded from the DBC."""
-    frames = []
-    for msg in can.CanutilsLogReader(io.StringIO(candump.output())):
-        if msg.timestamp < since or msg.is_error_frame:
+    done, frames = _decoded_logs.get(candump, (0, []))
+    text = candump.output()
+    complete = text.rfind('\n', done) + 1      # whole lines only
+    for msg in can.CanutilsLogReader(io.StringIO(text[done:complete])):
+        if msg.is_error_frame:
             continue
         try:
             message = DB.get_message_by_frame_id(msg.arbitration_id)
@@ -100,7 +121,8 @@ def bus_log(candump, since: float = 0.0) -> list[Logged]:
             continue
         frames.append(Logged(msg.timestamp, message.name,
                              message.decode(msg.data, decode_choices=False)))
-    return frames
+    _decoded_logs[candump] = (max(done, complete), frames)
+    return [f for f in frames if f.timestamp >= since]
 
 
 def setpoints_per_sync(frames: list[Logged]):
@@ -135,6 +157,17 @@ def fit_gait_time_offset(times, q_sent, params: SerpenoidParams) -> float:
     best = grid[int(np.argmin([cost(t) for t in grid]))]
     step = grid[1] - grid[0]
     return minimize_scalar(cost, bounds=(best - step, best + step), method='bounded').x
+
+
+def fit_gait_instants(nominal, q_sent, params: SerpenoidParams):
+    """Per sample, the serpenoid time within ``MAX_FIT_SHIFT_S`` of ``nominal`` whose joint
+    angles best match that sample's ``q_sent`` row (a travelling wave: one such time)."""
+    def fit(t_nominal, q_row):
+        def cost(t):
+            return float(np.sum((serpenoid(np.array([t]), params, N_JOINTS)[0][0] - q_row) ** 2))
+        return minimize_scalar(cost, bounds=(t_nominal - MAX_FIT_SHIFT_S, t_nominal + MAX_FIT_SHIFT_S),
+                               method='bounded', options={'xatol': 1e-4}).x
+    return np.array([fit(t, row) for t, row in zip(nominal, q_sent)])
 
 
 def status_states(frames: list[Logged], node: int):
@@ -174,9 +207,12 @@ def stack(root_conftest, vcan_ros_settings):
     root = root_conftest
     env = {**os.environ, **vcan_ros_settings}
 
-    def launch(package, executable, params, niceness=0):
+    def launch(package, executable, params, niceness):
         ros_args = [a for k, v in params.items() for a in ('-p', f'{k}:={root.format_parameter(v)}')]
-        command = [str(root.installed_executable(package, executable)), '--ros-args', *ros_args]
+        # No /rosout or log-file output: on the emulated CPU each log call took ~70 ms
+        # (the emulator's nine 'watchdog stop' lines held up its firmware tick by 0.6 s).
+        command = [str(root.installed_executable(package, executable)), '--ros-args', *ros_args,
+                   '--disable-rosout-logs', '--disable-external-lib-logs']
         process = root.NodeProcess(command, env)
         os.setpriority(os.PRIO_PROCESS, process.proc.pid, niceness)
         return process
@@ -184,7 +220,8 @@ def stack(root_conftest, vcan_ros_settings):
     # stdbuf: candump's stdout is a pipe, which stdio would buffer in 4 KiB blocks.
     processes = [root.NodeProcess(['stdbuf', '-oL', 'candump', '-L', CHANNEL], env)]
     try:
-        processes.append(launch('snake_hw_bridge', 'module_emulator', EMULATOR_PARAMS))
+        processes.append(launch('snake_hw_bridge', 'module_emulator', EMULATOR_PARAMS,
+                                EMULATOR_NICENESS))
         processes.append(launch('snake_hw_bridge', 'bridge_node', BRIDGE_PARAMS,
                                 HOST_SIDE_NICENESS))
         processes.append(launch('snake_gait', 'gait_node', GAIT_PARAMS, HOST_SIDE_NICENESS))
@@ -306,11 +343,18 @@ def test_candump_log_decodes_to_the_gait_setpoints(enabled, probe):
     assert np.all(np.diff(counters) % 256 == 1), counters
     # The setpoints are the gait's serpenoid (joint order, sign, scale, phase lag
     # beta and velocity feed-forward), up to one time offset for its phase origin.
+    # Each SYNC's eight setpoints are the serpenoid at one instant, to interpolation
+    # and DBC resolution; that instant follows the SYNC's time on the bus up to the
+    # bridge's send jitter (sampled, then preempted on the emulated CPU).
     t0 = times[0]
     offset = fit_gait_time_offset(times - t0, q_sent, GAIT)
-    q, dq, _ = serpenoid(times - t0 + offset, GAIT, N_JOINTS)
-    assert np.max(np.abs(q_sent - q)) < POSITION_TOLERANCE, np.abs(q_sent - q).max(axis=0)
-    assert np.max(np.abs(dq_sent - dq)) < VELOCITY_TOLERANCE, np.abs(dq_sent - dq).max(axis=0)
+    nominal = times - t0 + offset
+    instants = fit_gait_instants(nominal, q_sent, GAIT)
+    q, dq, _ = serpenoid(instants, GAIT, N_JOINTS)
+    assert np.max(np.abs(q_sent - q)) < SHAPE_TOLERANCE, np.abs(q_sent - q).max(axis=0)
+    assert np.max(np.abs(dq_sent - dq)) < SHAPE_VELOCITY_TOLERANCE, np.abs(dq_sent - dq).max(axis=0)
+    jitter = instants - nominal
+    assert np.max(np.abs(jitter)) < SEND_JITTER_S, jitter
     assert np.ptp(q_sent, axis=0).min() > GAIT.joint_amplitude    # over 4 s at 1 rad/s
 
     # Every servo module answers the SYNCs with FEEDBACK echoing the counter.
@@ -378,7 +422,8 @@ def test_emergency_stop_reaches_all_modules(enabled, probe):
     first_stop = min(t for n in NODE_IDS for t, s in status_states(frames, n)
                      if s is proto.ModuleState.ESTOP)
     assert estops[0].timestamp <= first_stop
-    assert probe.bridge_state() == 'estop'
+    # The bridge's own report follows with its next /diagnostics (1 s period here).
+    probe.wait(lambda: probe.bridge_state() == 'estop', 'the bridge reporting estop')
 
 
 def test_killing_the_bridge_stops_the_modules_on_their_watchdog(enabled, probe):
@@ -389,11 +434,18 @@ def test_killing_the_bridge_stops_the_modules_on_their_watchdog(enabled, probe):
     for node in NODE_IDS:
         enabled.emulator.wait_for_output(rf'module {node} watchdog stop', WAIT_S)
 
+    # The stop shows on the bus with the STATUS frame each module sends on the change.
+    def stopped_on_the_bus():
+        frames = bus_log(enabled.candump, killed - 1.0)
+        return all(any(s is proto.ModuleState.WATCHDOG_STOP for _, s in status_states(frames, n))
+                   for n in NODE_IDS)
+    probe.wait(stopped_on_the_bus, 'STATUS frames in WATCHDOG_STOP from every module')
     frames = bus_log(enabled.candump, killed - 1.0)
     last_heartbeat = max(f.timestamp for f in frames if f.name == 'HOST_HEARTBEAT')
     assert last_heartbeat <= killed + proto.HEARTBEAT_PERIOD_S + SCHEDULING_SLACK_S
     # SIGKILL: no safe stop from the bridge, so no ENABLE 0 after its last heartbeat.
     assert not [f for f in frames if f.name == 'ENABLE' and f.timestamp > last_heartbeat - 0.1]
+    logged = [line for line in enabled.emulator.output().splitlines() if 'watchdog stop' in line]
     delays = {}
     for node in NODE_IDS:
         states = status_states(frames, node)
@@ -402,10 +454,11 @@ def test_killing_the_bridge_stops_the_modules_on_their_watchdog(enabled, probe):
         assert stopped >= last_heartbeat + EMULATOR_WATCHDOG_S, (node, states)
         delays[node] = stopped - killed
     # The documented bound (last heartbeat up to one period old, the watchdog
-    # timeout, one firmware tick) with this emulator's timeout, plus the STATUS
-    # period that makes the stop visible on the bus and the emulated CPU's delay.
-    bound = (proto.WATCHDOG_STOP_BOUND_S - proto.FIRMWARE_WATCHDOG_TIMEOUT_S + EMULATOR_WATCHDOG_S
-             + proto.STATUS_PERIOD_S + SCHEDULING_SLACK_S)
+    # timeout, one firmware tick) with this emulator's timeout and tick, plus the
+    # emulated CPU's delay. The STATUS frame goes out with the state change.
+    bound = (proto.HEARTBEAT_PERIOD_S + EMULATOR_WATCHDOG_S + EMULATOR_TICK_PERIOD_S
+             + SCHEDULING_SLACK_S)
     print(f'watchdog stops on the bus {min(delays.values()):.3f}..'
           f'{max(delays.values()):.3f} s after SIGKILL (bound {bound:.3f} s)')
+    print(f'SIGKILL at {killed:.3f}; last heartbeat {last_heartbeat:.3f}', *logged, sep='\n')
     assert max(delays.values()) <= bound, delays

@@ -2,7 +2,9 @@
 
 Listens like the real modules (same DBC): SETPOINT frames are stored, SYNC
 applies them to the body model and is answered at once by each servo module's
-FEEDBACK; STATUS goes out every STATUS_PERIOD_S. The
+FEEDBACK; STATUS goes out every STATUS_PERIOD_S and at once when a module's
+state changes (event-triggered, as CANopen devices send EMCY), so a watchdog
+stop or an e-stop shows on the bus without waiting for the period. The
 firmware watchdog stops an enabled module that has not seen a host heartbeat
 for FIRMWARE_WATCHDOG_TIMEOUT_S; ESTOP brakes and latches until ENABLE.
 
@@ -112,6 +114,8 @@ class EmulatorCore(ClosedOnExit):
 
     clock: monotonic seconds; injected so tests can control the watchdog.
     watchdog_timeout_s: the firmware's; only tests on a loaded machine lengthen it.
+    status_period_s: s between a module's STATUS frames (the firmware's is
+    proto.STATUS_PERIOD_S); only a slow test machine lengthens it, to save CPU.
     body: the joints (a JointBody, see :func:`make_body`); default a ServoBank
     with ``servo`` (default from the description). Kept as ``servos``.
     """
@@ -119,9 +123,13 @@ class EmulatorCore(ClosedOnExit):
     def __init__(self, bus: can.BusABC, description, faults: FaultInjection | None = None,
                  clock=time.monotonic, servo: ServoParams | None = None,
                  watchdog_timeout_s: float = proto.FIRMWARE_WATCHDOG_TIMEOUT_S,
-                 body: JointBody | None = None):
+                 body: JointBody | None = None,
+                 status_period_s: float = proto.STATUS_PERIOD_S):
+        if not (math.isfinite(status_period_s) and status_period_s > 0):
+            raise ValueError(f'status_period_s must be > 0 s, got {status_period_s!r}')
         self.bus = bus
         self.watchdog_timeout_s = watchdog_timeout_s
+        self.status_period_s = status_period_s
         self.protocol = proto.Protocol.for_description(description)
         self.node_ids = self.protocol.node_ids
         self.joint_names = tuple(description.joint_names)
@@ -265,7 +273,7 @@ class EmulatorCore(ClosedOnExit):
             self._apply_faults()
             while self._delayed and self._delayed[0][0] <= now:
                 self._send(heapq.heappop(self._delayed)[2])
-            if now - self._status_s >= proto.STATUS_PERIOD_S:
+            if now - self._status_s >= self.status_period_s:
                 self._status_s = now
                 for node in self.node_ids:
                     if node not in self.faults.silent:
@@ -298,10 +306,13 @@ class EmulatorCore(ClosedOnExit):
 
     def _set(self, node: int, state: proto.ModuleState, drive: Drive, text: str,
              level: Level = Level.OK) -> None:
+        changed = self.states[node] is not state
         self.states[node] = state
         if node in self._servo_index:
             self.servos.set_drive(self._servo_index[node], drive)
         self._event(level, f'module {node} {text}')
+        if changed and node not in self.faults.silent:
+            self._send(self._status_frame(node))
 
     def _send(self, frame: can.Message) -> None:
         if send_without_blocking(self.bus, frame, self.health):

@@ -11,7 +11,7 @@ module, from the description's ``can.node_ids``, tail to head)::
     0x090          HOST_HEARTBEAT  host -> all   every HEARTBEAT_PERIOD_S
     0x101..0x104   SETPOINT_Jj_Jk  host -> all   two joints a frame, once per cycle
     0x180 + n      FEEDBACK_n      module n      answer to each SYNC
-    0x280 + n      STATUS_n        module n      every STATUS_PERIOD_S
+    0x280 + n      STATUS_n        module n      every STATUS_PERIOD_S and on a STATE change
 
 Module ``k`` (1-based, tail to head) carries the servo of ``joint_k`` for
 ``k <= n_joints``; the head module has no joint servo and sends STATUS only.

@@ -11,9 +11,15 @@ setpoints the firmware moves the position reference on with the velocity
 setpoint (linear interpolation, as a drive's interpolated position mode does),
 for at most ``interpolation_horizon_s``, so a lost host does not drag it far.
 Integrated
-with semi-implicit Euler at a fixed sub-step: this runs for every module at the
-control rate in real time, and the torque and speed saturations make the
-right-hand side non-smooth, where scipy's adaptive solvers would crawl.
+by backward Euler on the linear PD-and-damping part (torque at the new state;
+when that torque saturates, the limit torque against implicit damping) at a
+fixed sub-step: this runs for every module at the control rate in real time,
+and the torque and speed saturations make the right-hand side non-smooth,
+where scipy's adaptive solvers would crawl. Backward Euler is stable at any
+sub-step (explicit Euler needs h < kd/J's inverse, 2.7 ms here), so a late call
+integrates at most ``MAX_SUBSTEPS`` sub-steps: a slow machine (a Python emulator
+under software emulation) loses accuracy over a long gap, not stability, and the
+cost of a call stays bounded instead of growing with the lateness it causes.
 
 :class:`JointBody` is what the emulator drives: the firmware's part (references,
 their interpolation, drive modes) for any body model. :class:`ServoBank` is the
@@ -29,6 +35,7 @@ import enum
 import numpy as np
 
 INTERPOLATION_HORIZON_S = 0.01   # s, the firmware moves a reference on this long at most
+MAX_SUBSTEPS = 40                # per advance() call; longer gaps take longer sub-steps
 
 
 class Drive(enum.IntEnum):
@@ -118,15 +125,23 @@ class ServoBank(JointBody):
         if dt <= 0:
             return
         p = self.params
-        steps = max(1, int(np.ceil(dt / p.max_substep_s)))
+        steps = min(MAX_SUBSTEPS, max(1, int(np.ceil(dt / p.max_substep_s))))
         h = dt / steps
         active = self.drive == Drive.ACTIVE
         brake = self.drive == Drive.BRAKE
+        # Backward Euler: J*(dq' - dq)/h = kp*(q_ref - q - h*dq') + kd*(dq_ref - dq') - b*dq'
+        pd_denominator = 1.0 + h * (p.kd + p.damping) / p.inertia + h * h * p.kp / p.inertia
+        damping_denominator = 1.0 + h * p.damping / p.inertia
         for _ in range(steps):
             q_ref, dq_ref = self._aged_reference(h)
-            pd = p.kp * (q_ref - self.q) + p.kd * (dq_ref - self.dq)
-            tau = np.where(active, np.clip(pd, -p.torque_limit, p.torque_limit), 0.0)
-            dq = self.dq + h * (tau - p.damping * self.dq) / p.inertia
+            dq = (self.dq + h / p.inertia * (p.kp * (q_ref - self.q) + p.kd * dq_ref)) \
+                / pd_denominator
+            tau = p.kp * (q_ref - self.q - h * dq) + p.kd * (dq_ref - dq)
+            saturated = np.abs(tau) > p.torque_limit
+            tau = np.where(active, np.clip(tau, -p.torque_limit, p.torque_limit), 0.0)
+            # Saturated or limp: a known torque against implicit damping.
+            dq = np.where(active & ~saturated, dq,
+                          (self.dq + h * tau / p.inertia) / damping_denominator)
             dq = np.clip(np.where(brake, 0.0, dq), -p.velocity_limit, p.velocity_limit)
             q = self.q + h * dq
             at_stop = np.abs(q) > p.position_limit

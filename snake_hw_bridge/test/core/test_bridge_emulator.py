@@ -112,3 +112,20 @@ def test_faulted_module_refuses_to_enable_until_cleared(setup):
 def test_bad_fault_injection_is_refused(setup, faults, match):
     with pytest.raises(ValueError, match=match):
         setup[0].set_faults(faults)
+
+
+def test_a_state_change_sends_status_at_once_not_only_every_period(setup):
+    emulator, host, clock = setup
+    p = emulator.protocol
+    deliver(emulator, host, p.heartbeat_frame(proto.HostState.ENABLED))
+    deliver(emulator, host, p.enable_frame(True))         # no tick: the period has not run
+    statuses = [p.decode(f) for f in iter(lambda: host.recv(0.05), None)]
+    assert sorted(s.node_id for s in statuses) == list(DESCRIPTION.can.node_ids)
+    assert {s.state for s in statuses} == {proto.ModuleState.ENABLED}
+    deliver(emulator, host, p.enable_frame(True))         # already enabled: nothing new
+    assert host.recv(0.05) is None
+    emulator.set_faults(FaultInjection(silent=frozenset({3})))
+    deliver(emulator, host, p.estop_frame())
+    statuses = [p.decode(f) for f in iter(lambda: host.recv(0.05), None)]
+    assert sorted(s.node_id for s in statuses) == [n for n in DESCRIPTION.can.node_ids if n != 3]
+    assert {s.state for s in statuses} == {proto.ModuleState.ESTOP}

@@ -1,11 +1,12 @@
 """The emulator's servo model against closed-form behaviour."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from snake_description.description import load_description
-from snake_hw_bridge.core.servo_model import Drive, ServoBank, ServoParams
+from snake_hw_bridge.core.servo_model import MAX_SUBSTEPS, Drive, ServoBank, ServoParams
 
 PARAMS = ServoParams.from_description(load_description(), damping=0.05)
 
@@ -84,3 +85,45 @@ def test_result_does_not_depend_on_how_time_is_cut():
     for _ in range(100):
         b.advance(0.001)
     np.testing.assert_allclose(a.q, b.q, atol=2e-3)
+
+
+def test_small_step_response_matches_an_adaptive_ode_solution():
+    """Unsaturated (kp * 0.05 rad = 1 N*m < the limit): the linear ODE, solved by scipy."""
+    from scipy.integrate import solve_ivp
+    step, duration = 0.05, 0.2
+
+    def rhs(_t, x):
+        q, dq = x
+        return [dq, (PARAMS.kp * (step - q) - (PARAMS.kd + PARAMS.damping) * dq) / PARAMS.inertia]
+    times = np.linspace(0.005, duration, 40)
+    exact = solve_ivp(rhs, (0.0, duration), [0.0, 0.0], t_eval=times, rtol=1e-10, atol=1e-12).y[0]
+    servos = bank(1)
+    servos.q_ref[:] = step
+    simulated = []
+    for _ in times:
+        servos.advance(0.005)
+        simulated.append(servos.q[0])
+    assert np.max(np.abs(np.array(simulated) - exact)) < 0.02 * step
+
+
+def test_sub_steps_beyond_the_explicit_stability_limit_stay_stable():
+    """Explicit Euler diverges above h = 2*J/(kd + b) ~ 5 ms; backward Euler does not."""
+    coarse = dataclasses.replace(PARAMS, max_substep_s=0.02)
+    servos = ServoBank(3, coarse)
+    servos.drive[:] = Drive.ACTIVE
+    servos.q_ref[:] = [0.5, -0.3, 1.0]
+    for _ in range(50):
+        servos.advance(0.02)
+        assert np.all(np.abs(servos.q) <= np.abs(servos.q_ref) + 1e-9)
+    np.testing.assert_allclose(servos.q, servos.q_ref, atol=1e-3)
+
+
+def test_a_long_gap_costs_a_bounded_number_of_sub_steps(monkeypatch):
+    servos = bank(1)
+    servos.q_ref[:] = 0.3
+    ages = []
+    original = servos._aged_reference
+    monkeypatch.setattr(servos, '_aged_reference', lambda h: ages.append(h) or original(h))
+    servos.advance(1.0)                   # 2000 sub-steps of 0.5 ms if uncapped
+    assert len(ages) == MAX_SUBSTEPS
+    assert servos.q[0] == pytest.approx(0.3, abs=1e-3)
