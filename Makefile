@@ -36,7 +36,7 @@ demo: setup
 # pytest exits 5 when nothing was collected: not a failure for a partial checkout.
 test: setup
 	$(IN_ENV) python -m pytest $(PYTEST_ARGS) || [ $$? -eq 5 ]
-	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=1 VCAN_SET=runner
+	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=1
 
 test-fast: setup
 	$(IN_ENV) python -m pytest -m "not slow" $(PYTEST_ARGS)

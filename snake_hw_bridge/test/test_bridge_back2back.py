@@ -126,16 +126,28 @@ def ramped_gait(duration_s: float, points_per_s: int = 50):
     return times, np.array(q), np.array(dq)
 
 
-def feedback_per_sync(frames):
-    """(syncs, joints) array: each servo module's last FEEDBACK position at each SYNC."""
-    latest, rows = {}, []
-    nodes = DESCRIPTION.can.node_ids[:N_JOINTS]
+def tracking_pairs(frames):
+    """(measured, commanded) rad arrays, one row per SYNC k that every servo module
+    answered: the positions in the FEEDBACK frames echoing k, and the setpoints sent
+    with SYNC k-1. Paired by SYNC_ECHO, so a reply arriving after the next SYNC (a slow
+    emulator) still pairs with its own cycle."""
+    setpoints, values, answers = {}, {}, {}
     for name, signals in decoded(frames, ''):
-        if name.startswith('FEEDBACK_'):
-            latest[int(name.split('_')[1])] = signals['POSITION']
-        elif name == 'SYNC' and len(latest) == N_JOINTS:
-            rows.append([latest[n] for n in nodes])
-    return np.array(rows)
+        if name.startswith('SETPOINT_'):
+            values.update(signals)
+        elif name == 'SYNC':
+            if values:
+                setpoints[signals['SYNC_COUNTER']] = [values[f'JOINT_{j}_POSITION']
+                                                      for j in range(1, N_JOINTS + 1)]
+            values = {}
+        elif name.startswith('FEEDBACK_'):
+            answers.setdefault(signals['SYNC_ECHO'], {})[int(name.split('_')[1])] = \
+                signals['POSITION']
+    nodes = DESCRIPTION.can.node_ids[:N_JOINTS]
+    rows = [(answers[k], setpoints[(k - 1) % 256]) for k in answers
+            if len(answers[k]) == N_JOINTS and (k - 1) % 256 in setpoints]
+    return (np.array([[a[n] for n in nodes] for a, _ in rows]),
+            np.array([c for _, c in rows]))
 
 
 def wait_for_frame(rig, name, signals, timeout_s=WAIT_S) -> bool:
@@ -249,16 +261,17 @@ class BridgeBackToBack:
             assert np.max(np.abs(torques)) > 1e-3
         # else: with a stretched period the servos (time constant 22 ms) have settled at
         # every SYNC, where their torque rounds to 0 at the DBC's 1e-3 N*m.
-        # The emulated joints follow the setpoints. A FEEDBACK answering SYNC k reports the
-        # joint after it moved one cycle towards setpoint k-1: compare with that one. The
-        # lag grows with the cycle gaps a loaded machine makes (median 0.007 rad idle,
-        # 0.02 rad with three busy processes on two cores, for a 1.1 rad motion), so the
-        # bound is relative to the motion; joints left straight miss it almost 5x.
-        measured = feedback_per_sync(frames)
-        commanded = np.array([q for q, _ in sent])[-len(measured):]    # both end at the last SYNC
+        # The emulated joints follow the setpoints. The FEEDBACK answering SYNC k reports
+        # the joint after one period towards setpoint k-1 (SYNC k applies setpoint k after
+        # integrating). Median 0.004 rad here, 0.003 rad with the period 10x stretched;
+        # paired one cycle off 0.006 and 0.05 rad, joints left straight ~0.28 rad. The
+        # bound is relative to the motion (1.1 rad) for a machine loaded by others.
+        measured, commanded = tracking_pairs(frames)
+        assert len(measured) >= 20, len(measured)
         motion = np.ptp(commanded, axis=0).max()
-        assert np.median(np.abs(measured[1:] - commanded[:-1])) < 0.05 * motion
-        assert np.corrcoef(measured[1:].ravel(), commanded[:-1].ravel())[0, 1] > 0.98
+        error = np.median(np.abs(measured - commanded))
+        assert error < 0.02 * motion, (error, motion)
+        assert np.corrcoef(measured.ravel(), commanded.ravel())[0, 1] > 0.98
 
     def test_all_modules_report_and_diagnostics_are_ok(self, make_rig):
         rig = reporting(make_rig(PATIENT))

@@ -59,13 +59,11 @@ status=0
 echo "== vcan set, host side (the VM runner) =="
 "$python" -m pytest -p no:cacheprovider tests/vcan "$@" || status=1
 
-# VCAN_SET=runner (what `make test` runs): the runner's tests only, which boot
-# VMs and send every DBC frame through the kernel's vcan0 (python-can socketcan,
-# candump, cansend). The stack and back-to-back tests inside the VM do not pass
-# yet under TCG (the Python module emulator falls seconds behind; see
-# docs/vcan_tests.md); `make test-vcan` runs them.
+# VCAN_SET=runner: the runner's tests only (about 1 min: they boot VMs and send
+# every DBC frame through the kernel's vcan0 with python-can socketcan, candump and
+# cansend); the default, `full`, adds the stack and back-to-back tests in the VM.
 if [ "${VCAN_SET:-full}" = runner ]; then
-    echo "vcan set: runner tests only (VCAN_SET=runner); the full set is make test-vcan"
+    echo "vcan set: runner tests only (VCAN_SET=runner)"
     exit "$status"
 fi
 
