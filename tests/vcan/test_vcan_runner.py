@@ -39,17 +39,21 @@ def test_vcan0_is_up_and_there_is_no_other_network(tmp_path):
 
 
 def test_exit_status_environment_cwd_and_both_streams_pass_through(tmp_path):
+    # The workdir is under /tmp, like a CI clone: the guest's own /tmp is a tmpfs.
     workdir = tmp_path / 'work dir'
     (workdir / 'sub').mkdir(parents=True)
+    (workdir / 'cached').mkdir()
+    (workdir / 'cached' / 'data.txt').write_text('read through the cached share\n')
     value = "two words, 'quotes', $dollar\nand a second line"
     env = {**os.environ, 'SNAKE_PROBE': value}
     script = ('printf "%s" "$SNAKE_PROBE" > probe.txt; pwd; echo to-stderr >&2; '
-              'echo written > "$1/from_guest.txt"; exit 7')
+              'cat "$1/cached/data.txt" >&2; echo written > "$1/from_guest.txt"; exit 7')
     result = vm_run('sh', '-c', script, 'sh', str(workdir), cwd=workdir / 'sub', env=env,
-                    options=['--workdir', str(workdir)])
+                    options=['--workdir', str(workdir), '--cached', 'cached'])
     assert result.returncode == 7, result.stderr
     assert result.stdout.splitlines() == [str(workdir / 'sub')]
     assert 'to-stderr' in result.stderr and 'to-stderr' not in result.stdout
+    assert 'read through the cached share' in result.stderr
     # The guest wrote through the read-write share: the host sees it after the run.
     assert (workdir / 'sub' / 'probe.txt').read_text() == value
     assert (workdir / 'from_guest.txt').read_text() == 'written\n'
@@ -76,8 +80,6 @@ def test_socketcan_round_trip_through_the_kernel_decodes_with_the_dbc(tmp_path):
     classified by the bridge's decoder (tests/vcan/socketcan_roundtrip.py)."""
     root = Path(__file__).resolve().parents[2]
     result = vm_run(sys.executable, str(Path(__file__).with_name('socketcan_roundtrip.py')),
-                    # No --cached: it serves from the root share, which the guest's
-                    # tmpfs hides for a checkout under /tmp; the work share serves all.
                     cwd=root, options=['--workdir', str(root), '--timeout', '200'])
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads(result.stdout.strip().splitlines()[-1])

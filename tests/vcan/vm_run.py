@@ -95,9 +95,16 @@ mount -t 9p -o "$P9,cache=none" ctrl /ctrl || fail "mount ctrl share"
 . /ctrl/config
 R=/newroot
 mount -t 9p -o "$P9,ro,cache=loose" hostroot $R || fail "mount host root"
+mount -t tmpfs -o mode=755 tmpfs /ovl
+# VM_CACHED: subdirectories of the workdir read through the cached root share
+# (bound over the read-write share, which caches nothing but mmaps). Bound here,
+# before a tmpfs covers /tmp, so that a workdir under /tmp (a CI clone) has them.
+mkdir -p /ovl/ro_workdir
+if [ -n "$VM_CACHED" ]; then
+    mount --bind "$R$VM_WORKDIR" /ovl/ro_workdir || fail "bind $VM_WORKDIR from the host root"
+fi
 mount -t tmpfs -o mode=1777 tmpfs $R/tmp
 mount -t tmpfs -o mode=755 tmpfs $R/run
-mount -t tmpfs -o mode=755 tmpfs /ovl
 for d in var root; do
     mkdir -p /ovl/$d/upper /ovl/$d/work
     mount -t overlay overlay \
@@ -110,10 +117,7 @@ mount -t devpts devpts $R/dev/pts
 mount -t tmpfs -o mode=1777 tmpfs $R/dev/shm
 mount -t proc proc $R/proc
 mount -t sysfs sysfs $R/sys
-# VM_CACHED: subdirectories of the workdir read through the cached root share
-# (bound over the read-write share, which caches nothing but mmaps).
-mkdir -p /ovl/ro_workdir "$R$VM_WORKDIR" 2>/dev/null
-[ -n "$VM_CACHED" ] && mount --bind "$R$VM_WORKDIR" /ovl/ro_workdir
+mkdir -p "$R$VM_WORKDIR" 2>/dev/null
 mount -t 9p -o "$P9,cache=mmap" work "$R$VM_WORKDIR" || fail "mount workdir $VM_WORKDIR"
 for sub in $VM_CACHED; do
     mount --bind "/ovl/ro_workdir/$sub" "$R$VM_WORKDIR/$sub" || fail "bind cached $sub"
