@@ -72,11 +72,11 @@ GAIT = SerpenoidParams(alpha=0.3, beta=0.8, gamma=0.0, omega=1.0)
 GAIT_PARAMS = {'alpha': GAIT.alpha, 'beta': GAIT.beta, 'gamma': GAIT.gamma,
                'omega': GAIT.omega, 'rate_hz': 2.0, 'horizon_s': 3.0, 'horizon_points': 16}
 # The emulated modules stand for microcontrollers of their own: they get the emulated
-# CPUs first (the guest runs as root), and the host side (bridge, gait) yields to the
-# test process and candump. With all at niceness 0 the emulator answered up to 0.9 s
-# late while a test's probe node was being discovered.
+# CPUs first (the guest runs as root). With all at niceness 0 the emulator answered up
+# to 0.9 s late while a test's probe node was being discovered. The host side (bridge,
+# gait) stays at 0: at 5 the gait node starved on a loaded host and the bridge held.
 EMULATOR_NICENESS = -10
-HOST_SIDE_NICENESS = 5
+HOST_SIDE_NICENESS = 0
 STARTUP_S = 300.0     # s, deadline for a node to start (15-30 s when the host is quiet)
 WAIT_S = 60.0         # s, deadline for conditions that hold within a second on the host
 SETPOINT_WINDOW_S = 4.0    # s of enabled setpoints the decoding test fits
