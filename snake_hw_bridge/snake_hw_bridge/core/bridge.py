@@ -102,9 +102,6 @@ class ModuleTrack:
     feedback_frames: int = 0
     late_replies: int = 0
     stale: bool = True
-    # Faults reported since the last watchdog pass: a newer frame read in the same
-    # cycle (the next periodic STATUS) must not hide a fault report.
-    faults_seen: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def label(self) -> str:
@@ -316,8 +313,6 @@ class BridgeCore(ClosedOnExit):
         if isinstance(record, proto.Feedback):
             module = self._by_node[record.node_id]
             module.feedback, module.feedback_s = record, now_s
-            if record.state is proto.ModuleState.FAULT:
-                module.faults_seen.append(f'{module.label} fault')
             module.feedback_frames += 1
             module.lag_cycles = (self._last_sync - record.sync_echo) % 256
             if module.lag_cycles > LATE_FEEDBACK_CYCLES:
@@ -328,7 +323,9 @@ class BridgeCore(ClosedOnExit):
             module.status, module.status_s = record, now_s
             if record.fault_code is not proto.FaultCode.NONE \
                     or record.state is proto.ModuleState.FAULT:
-                module.faults_seen.append(f'{module.label} fault {record.fault_code.name}')
+                # At once, not at the watchdog pass: a newer STATUS read in the same
+                # cycle would hide this report.
+                self._fault(now_s, f'{module.label} fault {record.fault_code.name}')
         elif isinstance(record, proto.Estop):
             if self.state is not BridgeState.ESTOP:
                 self.emergency_stop(now_s, 'ESTOP frame from another node on the bus')
@@ -365,17 +362,12 @@ class BridgeCore(ClosedOnExit):
                                              f'{now_s - self._last_heard(module):.3f} s')
                 else:
                     self._event(Level.OK, f'{module.label} reporting')
-        reported = [list(dict.fromkeys(m.faults_seen)) for m in self.modules]
-        for module in self.modules:
-            module.faults_seen.clear()
         if self.state not in MOVING:
             return
         problems = [f'{m.label} stale' for m in self.modules if m.stale]
-        for m, seen in zip(self.modules, reported):
-            if m.fault_code is not proto.FaultCode.NONE or m.reported_state is proto.ModuleState.FAULT:
-                problems.append(f'{m.label} fault {m.fault_code.name}')
-            else:
-                problems += seen     # reported this cycle, superseded by a newer frame
+        problems += [f'{m.label} fault {m.fault_code.name}' for m in self.modules
+                     if m.fault_code is not proto.FaultCode.NONE
+                     or m.reported_state is proto.ModuleState.FAULT]
         grace_s = self.settings.feedback_timeout_cycles * self.settings.period_s
         if now_s - self._enabled_s > grace_s:
             if any(m.reported_state is proto.ModuleState.ESTOP for m in self.modules):

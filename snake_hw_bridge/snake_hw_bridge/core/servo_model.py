@@ -16,7 +16,7 @@ when that torque saturates, the limit torque against implicit damping) at a
 fixed sub-step: this runs for every module at the control rate in real time,
 and the torque and speed saturations make the right-hand side non-smooth,
 where scipy's adaptive solvers would crawl. Backward Euler is stable at any
-sub-step (explicit Euler needs h < kd/J's inverse, 2.7 ms here), so a late call
+sub-step (explicit Euler needs h < 2J/(kd + b), ~5 ms here), so a late call
 integrates at most ``MAX_SUBSTEPS`` sub-steps: a slow machine (a Python emulator
 under software emulation) loses accuracy over a long gap, not stability, and the
 cost of a call stays bounded instead of growing with the lateness it causes.
