@@ -318,9 +318,9 @@ class BridgeBackToBack:
         limit_s = bridge.settings.feedback_timeout_cycles * bridge.settings.period_s
         # Stale once its last FEEDBACK is older than the limit: timed from that frame,
         # which a loaded machine may have read a few cycles before the module fell silent.
-        assert time.monotonic() - bridge.modules[2].feedback_s >= limit_s
+        assert time.monotonic() - bridge.modules[2].feedback_s >= limit_s, bridge.reason
         assert time.monotonic() - start < limit_s + rig.scaled(0.5)
-        assert 'module 3 (joint_3) stale' in bridge.reason
+        assert 'module 3 (joint_3) stale' in bridge.reason, list(bridge.events)[-8:]
         item = {i.name: i for i in bridge.diagnostics(time.monotonic())}['module 3 (joint_3)']
         assert item.level is Level.ERROR and 'stale' in item.message
         assert rig.run_until(lambda: rig.emulator.states[1] is proto.ModuleState.DISABLED, WAIT_S)

@@ -102,17 +102,14 @@ class ModuleTrack:
     feedback_frames: int = 0
     late_replies: int = 0
     stale: bool = True
+    # STATE of the last FEEDBACK or STATUS read, in arrival order: frames read in one
+    # cycle share a time stamp, and a STATUS sent on a state change may follow the
+    # FEEDBACK that still showed the old state.
+    reported_state: proto.ModuleState | None = None
 
     @property
     def label(self) -> str:
         return f'module {self.node_id} ({self.joint or "head"})'
-
-    @property
-    def reported_state(self) -> proto.ModuleState | None:
-        """State in the newer of the last FEEDBACK and STATUS frames."""
-        if self.feedback is not None and (self.status is None or self.feedback_s >= self.status_s):
-            return self.feedback.state
-        return None if self.status is None else self.status.state
 
     @property
     def fault_code(self) -> proto.FaultCode:
@@ -313,6 +310,7 @@ class BridgeCore(ClosedOnExit):
         if isinstance(record, proto.Feedback):
             module = self._by_node[record.node_id]
             module.feedback, module.feedback_s = record, now_s
+            module.reported_state = record.state
             module.feedback_frames += 1
             module.lag_cycles = (self._last_sync - record.sync_echo) % 256
             if module.lag_cycles > LATE_FEEDBACK_CYCLES:
@@ -321,6 +319,7 @@ class BridgeCore(ClosedOnExit):
         if isinstance(record, proto.Status):
             module = self._by_node[record.node_id]
             module.status, module.status_s = record, now_s
+            module.reported_state = record.state
             if record.fault_code is not proto.FaultCode.NONE \
                     or record.state is proto.ModuleState.FAULT:
                 # At once, not at the watchdog pass: a newer STATUS read in the same
