@@ -65,18 +65,24 @@ def decoded(frames, name_prefix):
     return out
 
 
-def setpoints_per_sync(frames):
-    """[(q rad, dq rad/s)] of the SETPOINT frames preceding each SYNC, from cantools."""
-    values, result = {}, []
+def setpoints_by_sync(frames):
+    """{SYNC_COUNTER: (q rad, dq rad/s)} of the SETPOINT frames preceding each SYNC, from
+    cantools, in bus order."""
+    values, result = {}, {}
     for name, signals in decoded(frames, ''):
         if name.startswith('SETPOINT_'):
             values.update(signals)
         elif name == 'SYNC' and values:
             q = [values[f'JOINT_{j}_POSITION'] for j in range(1, N_JOINTS + 1)]
             dq = [values[f'JOINT_{j}_VELOCITY'] for j in range(1, N_JOINTS + 1)]
-            result.append((np.array(q), np.array(dq)))
+            result[signals['SYNC_COUNTER']] = (np.array(q), np.array(dq))
             values = {}
     return result
+
+
+def setpoints_per_sync(frames):
+    """[(q rad, dq rad/s)] of the SETPOINT frames preceding each SYNC, in bus order."""
+    return list(setpoints_by_sync(frames).values())
 
 
 def scaled_settings(settings: BridgeSettings, time_scale: float) -> BridgeSettings:
@@ -131,20 +137,12 @@ def tracking_pairs(frames):
     answered: the positions in the FEEDBACK frames echoing k, and the setpoints sent
     with SYNC k-1. Paired by SYNC_ECHO, so a reply arriving after the next SYNC (a slow
     emulator) still pairs with its own cycle."""
-    setpoints, values, answers = {}, {}, {}
-    for name, signals in decoded(frames, ''):
-        if name.startswith('SETPOINT_'):
-            values.update(signals)
-        elif name == 'SYNC':
-            if values:
-                setpoints[signals['SYNC_COUNTER']] = [values[f'JOINT_{j}_POSITION']
-                                                      for j in range(1, N_JOINTS + 1)]
-            values = {}
-        elif name.startswith('FEEDBACK_'):
-            answers.setdefault(signals['SYNC_ECHO'], {})[int(name.split('_')[1])] = \
-                signals['POSITION']
+    setpoints, answers = setpoints_by_sync(frames), {}
+    for name, signals in decoded(frames, 'FEEDBACK_'):
+        answers.setdefault(signals['SYNC_ECHO'], {})[int(name.split('_')[1])] = \
+            signals['POSITION']
     nodes = DESCRIPTION.can.node_ids[:N_JOINTS]
-    rows = [(answers[k], setpoints[(k - 1) % 256]) for k in answers
+    rows = [(answers[k], setpoints[(k - 1) % 256][0]) for k in answers
             if len(answers[k]) == N_JOINTS and (k - 1) % 256 in setpoints]
     return (np.array([[a[n] for n in nodes] for a, _ in rows]),
             np.array([c for _, c in rows]))
