@@ -32,11 +32,12 @@ demo: setup
 	$(IN_ENV) ros2_ws/install/snake_bringup/lib/snake_bringup/start demo $(DEMO_ARGS)
 
 # Everything: linters, package tests, whole-stack tests, then the vcan set in a
-# VM when this machine can run one (it says so clearly when it skips).
-# pytest exits 5 when nothing was collected: not a failure for a partial checkout.
+# VM when this machine can run one (it says so clearly when it skips; under CI=true
+# a vcan set that cannot run, a skipped test or pytest's exit 5, nothing collected,
+# is a failure).
 test: setup
-	$(IN_ENV) python -m pytest $(PYTEST_ARGS) || [ $$? -eq 5 ]
-	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=1
+	$(IN_ENV) python -m pytest $(PYTEST_ARGS)
+	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=$$([ "$${CI:-}" = true ] && echo 0 || echo 1)
 
 test-fast: setup
 	$(IN_ENV) python -m pytest -m "not slow" $(PYTEST_ARGS)

@@ -183,7 +183,7 @@ def launch_node(ros_env) -> Iterable[Callable[..., NodeProcess]]:
 @pytest.fixture
 def ros_node(ros_env):
     """An in-process rclpy node on the test's domain, with waiting helpers."""
-    rclpy = pytest.importorskip('rclpy')
+    import rclpy  # pinned in requirements.txt: missing is an error, not a skip
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
@@ -243,3 +243,17 @@ def ros_node(ros_env):
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
+
+
+# -- CI: a skip is a failure ------------------------------------------------------------
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Under ``CI=true`` a skipped test fails: every dependency of the suite is pinned in
+    requirements.txt and installed by ``make setup``, so a skip in CI can only mean a
+    broken install or machine, and a suite that passes by skipping proves nothing."""
+    outcome = yield
+    report = outcome.get_result()
+    if os.environ.get('CI') == 'true' and report.skipped and not hasattr(report, 'wasxfail'):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
+        report.outcome = 'failed'
+        report.longrepr = f'skipped under CI=true, which counts as a failure: {reason}'

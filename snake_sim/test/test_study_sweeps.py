@@ -50,7 +50,7 @@ def test_cache_makes_a_rerun_free(tmp_path):
 
 @pytest.mark.slow
 def test_dask_cluster_gives_identical_results_to_the_local_pool():
-    distributed = pytest.importorskip('dask.distributed')
+    import dask.distributed as distributed
     with ParallelMap(workers=2, progress=False) as local:
         expected = Evaluator(local, batch_size=2)(CASES)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

@@ -12,7 +12,8 @@
 #
 # VCAN_OPTIONAL=1 (make test): when this machine cannot run the VM (packages
 # missing and not installable, or the smoke boot fails) print one line
-# `vcan tests SKIPPED: <reason>` and exit 0.  Without it, that is a failure.
+# `vcan tests SKIPPED: <reason>` and exit 0.  Without it, and always under
+# CI=true, that is a failure.
 # Run from anywhere; expects the project environment (tools/in_env).
 set -uo pipefail
 
@@ -20,6 +21,8 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 cd "$root" || exit 1
 optional="${VCAN_OPTIONAL:-0}"
+# CI must not pass without the set: there, not being able to run it is a failure.
+[ "${CI:-}" = true ] && optional=0
 guest_timeout_s="${VCAN_GUEST_TIMEOUT_S:-1500}"
 # Two vCPUs for the set: bridge, emulator, gait and pytest are busy processes.
 guest_cpus="${VCAN_GUEST_CPUS:-2}"

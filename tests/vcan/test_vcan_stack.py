@@ -85,9 +85,13 @@ SETPOINT_WINDOW_S = 4.0    # s of enabled setpoints the decoding test fits
 # points 0.2 s apart (~3e-3) plus DBC resolution 1e-4.
 SHAPE_TOLERANCE = 0.01             # rad
 SHAPE_VELOCITY_TOLERANCE = 0.02    # rad/s
-SEND_JITTER_S = 0.3   # s, sampling to SYNC on the bus, niced bridge on the emulated CPU
+# s, how far a fitted sampling instant may sit outside the interval the bridge's cycle
+# can have sampled in: serpenoid time fit (xatol 1e-4 s) plus interpolation between
+# the gait's points (~3e-3 rad at 0.6 rad/s, 5 ms). Not a scheduling bound.
+INSTANT_FIT_TOLERANCE_S = 0.03
 MAX_FIT_SHIFT_S = 1.0  # s, the per-SYNC instant is searched this far around the fit
-# s, how late the emulator's 10 ms timer may run when the emulated CPU is saturated.
+# s, the least slack allowed for the emulator's timer running late; the test adds the
+# lateness it measures on the bus in the same run (see measured_status_lateness).
 SCHEDULING_SLACK_S = 0.25
 
 
@@ -174,6 +178,15 @@ def status_states(frames: list[Logged], node: int):
     """(time s, ModuleState) of every STATUS_n frame of module ``node``."""
     return [(f.timestamp, proto.ModuleState(f.signals['STATE']))
             for f in frames if f.name == f'STATUS_{node}']
+
+
+def measured_status_lateness(frames: list[Logged]) -> float:
+    """s, how late the emulator's periodic STATUS ran in ``frames``: the longest gap between
+    one module's STATUS frames beyond the period (the emulated CPU's scheduling delay,
+    measured on the bus in the same run instead of assumed for the slowest host)."""
+    gaps = [np.max(np.diff(times)) for node in NODE_IDS
+            if len(times := [t for t, _ in status_states(frames, node)]) > 1]
+    return max(0.0, max(gaps, default=0.0) - EMULATOR_STATUS_PERIOD_S)
 
 
 def cansend(frame: str) -> None:
@@ -345,7 +358,7 @@ def test_candump_log_decodes_to_the_gait_setpoints(enabled, probe):
     # beta and velocity feed-forward), up to one time offset for its phase origin.
     # Each SYNC's eight setpoints are the serpenoid at one instant, to interpolation
     # and DBC resolution; that instant follows the SYNC's time on the bus up to the
-    # bridge's send jitter (sampled, then preempted on the emulated CPU).
+    # bridge's send delay (sampled, then preempted on the emulated CPU).
     t0 = times[0]
     offset = fit_gait_time_offset(times - t0, q_sent, GAIT)
     nominal = times - t0 + offset
@@ -353,8 +366,17 @@ def test_candump_log_decodes_to_the_gait_setpoints(enabled, probe):
     q, dq, _ = serpenoid(instants, GAIT, N_JOINTS)
     assert np.max(np.abs(q_sent - q)) < SHAPE_TOLERANCE, np.abs(q_sent - q).max(axis=0)
     assert np.max(np.abs(dq_sent - dq)) < SHAPE_VELOCITY_TOLERANCE, np.abs(dq_sent - dq).max(axis=0)
-    jitter = instants - nominal
-    assert np.max(np.abs(jitter)) < SEND_JITTER_S, jitter
+    # When each cycle sampled, checked by causality rather than a time bound (the
+    # emulated CPU's speed varies 2x between hosts): the bridge samples after sending the
+    # previous cycle's SYNC and before its own, so one clock offset c must put every
+    # instant k in (SYNC[k-1], SYNC[k]]. A wrong time base or a stale sample breaks it.
+    delay = times - t0 - instants        # SYNC time minus sampling instant, less c
+    earliest_c = np.max(-delay)                          # sampled at or before its SYNC
+    latest_c = np.min(np.diff(times) - delay[1:])        # ... and after the previous one
+    assert earliest_c < latest_c + INSTANT_FIT_TOLERANCE_S, (
+        f'no clock offset puts every sample between its SYNCs: {earliest_c:.3f} > '
+        f'{latest_c:.3f} s; SYNC gaps up to {np.max(np.diff(times)):.3f} s')
+    assert np.all(np.diff(instants) > -INSTANT_FIT_TOLERANCE_S), np.diff(instants)
     assert np.ptp(q_sent, axis=0).min() > GAIT.joint_amplitude    # over 4 s at 1 rad/s
 
     # Every servo module answers the SYNCs with FEEDBACK echoing the counter.
@@ -442,7 +464,9 @@ def test_killing_the_bridge_stops_the_modules_on_their_watchdog(enabled, probe):
     probe.wait(stopped_on_the_bus, 'STATUS frames in WATCHDOG_STOP from every module')
     frames = bus_log(enabled.candump, killed - 1.0)
     last_heartbeat = max(f.timestamp for f in frames if f.name == 'HOST_HEARTBEAT')
-    assert last_heartbeat <= killed + proto.HEARTBEAT_PERIOD_S + SCHEDULING_SLACK_S
+    before_kill = [f for f in bus_log(enabled.candump) if f.timestamp < killed]
+    slack = max(SCHEDULING_SLACK_S, measured_status_lateness(before_kill))
+    assert last_heartbeat <= killed + proto.HEARTBEAT_PERIOD_S + slack
     # SIGKILL: no safe stop from the bridge, so no ENABLE 0 after its last heartbeat.
     assert not [f for f in frames if f.name == 'ENABLE' and f.timestamp > last_heartbeat - 0.1]
     logged = [line for line in enabled.emulator.output().splitlines() if 'watchdog stop' in line]
@@ -455,9 +479,8 @@ def test_killing_the_bridge_stops_the_modules_on_their_watchdog(enabled, probe):
         delays[node] = stopped - killed
     # The documented bound (last heartbeat up to one period old, the watchdog
     # timeout, one firmware tick) with this emulator's timeout and tick, plus the
-    # emulated CPU's delay. The STATUS frame goes out with the state change.
-    bound = (proto.HEARTBEAT_PERIOD_S + EMULATOR_WATCHDOG_S + EMULATOR_TICK_PERIOD_S
-             + SCHEDULING_SLACK_S)
+    # emulated CPU's delay as measured above. The STATUS frame goes out with the change.
+    bound = (proto.HEARTBEAT_PERIOD_S + EMULATOR_WATCHDOG_S + EMULATOR_TICK_PERIOD_S + slack)
     print(f'watchdog stops on the bus {min(delays.values()):.3f}..'
           f'{max(delays.values()):.3f} s after SIGKILL (bound {bound:.3f} s)')
     print(f'SIGKILL at {killed:.3f}; last heartbeat {last_heartbeat:.3f}', *logged, sep='\n')

@@ -13,8 +13,6 @@ from snake_sim.core.model import (
 from snake_sim.core.pinocchio_chain import pinocchio_chain
 from snake_sim.core.spatial import crf, crm, plnr, to_pinocchio
 
-pytest.importorskip('pinocchio')
-
 MODELS = [SnakeModel(2, 0.12, 0.3, 5e-4), SnakeModel(5, 0.1, 0.4, 4.1667e-4),
           SnakeModel(9, 0.1, 0.4, 4.1667e-4)]
 
