@@ -7,10 +7,12 @@ wall-clock ratios move with the other users' load; wall times are printed too.
 BLAS runs on one thread (set below, before NumPy loads).
 
 1. Single rollout, n = 9, 1 kHz fixed step: kinematic (RK4 on the base) with
-   viscous and Coulomb friction, servo mode (semi-implicit Euler), and the sim
+   viscous and Coulomb friction, servo mode (second-order Störmer–Verlet), and the sim
    node's ``SnakeStepper.step`` / ``step_many``: simulated seconds per CPU second
    (x real time). The servo step itself: the reference ``servo_step`` against the
-   single-state ``ServoStepWorkspace.step`` on the same references (same run).
+   single-state ``ServoStepWorkspace.step`` on the same references, and the
+   workspace against the one of commit ``BEFORE_COMMIT`` (semi-implicit Euler,
+   loaded from git into this process), all in the same run.
 2. Batched rollouts (``rollout_batch``): link-steps per second against the
    single-rollout loop.
 3. Against a compiled peer on the same chain: Pinocchio's ``aba`` / ``rnea``
@@ -32,7 +34,10 @@ for _name in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
 import argparse  # noqa: E402
 import functools  # noqa: E402
 import json  # noqa: E402
+import pathlib  # noqa: E402
+import subprocess  # noqa: E402
 import time  # noqa: E402
+import types  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -51,6 +56,8 @@ DESCRIPTION = load_description()
 SURFACE = DESCRIPTION.surface()
 SERVO = ServoModel.from_description(DESCRIPTION)
 DT = 1e-3
+# The servo step before the second-order integrator (issue 11 item 2): semi-implicit Euler.
+BEFORE_COMMIT = 'd1e8ad4'
 
 
 def timed(fn, repeat=1):
@@ -82,6 +89,7 @@ def single_rollouts(duration, figures):
               f'{duration / wall:6.1f} x by wall clock)')
     steps = int(duration / DT)
     q_refs, dq_refs = gait_references(model.n_joints, steps)
+    before = committed_integrators()
     for kind in ('viscous', 'coulomb'):
         friction = FrictionModel.from_surface(SURFACE, kind=kind)
         reference, fast = servo_step_loops(model, friction, q_refs[:2000], dq_refs[:2000])
@@ -90,6 +98,13 @@ def single_rollouts(duration, figures):
         figures[f'speedup_servo_step_{kind}'] = reference / fast
         print(f'   servo step {kind:8s}: reference servo_step {reference:6.1f} us, ServoStepWorkspace.step '
               f'{fast:6.1f} us ({reference / fast:4.1f} x faster)')
+        if before is not None:
+            old, fast = before_after_loops(before, model, friction, q_refs[:2000], dq_refs[:2000])
+            figures[f'us_per_step_servo_step_workspace_{kind}_before'] = old
+            figures[f'us_per_step_servo_step_workspace_{kind}_now'] = fast
+            figures[f'ratio_servo_step_workspace_{kind}_now_over_before'] = fast / old
+            print(f'   servo step {kind:8s}: workspace at {BEFORE_COMMIT} (semi-implicit Euler) '
+                  f'{old:6.1f} us, now {fast:6.1f} us (now / before = {fast / old:4.2f})')
     stepper = SnakeStepper(DESCRIPTION, SURFACE)
     z0, _ = gait_start(model)
 
@@ -129,8 +144,10 @@ def servo_step_loops(model, friction, q_refs, dq_refs):
 
     def loop(step):
         z, zd = gait_start(model)
+        zd_prev, q_start, dq_start = zd, q_refs[0], dq_refs[0]
         for q, dq in zip(q_refs, dq_refs):
-            z, zd, _ = step(z, zd, q, dq)
+            z, zd_new, _ = step(z, zd, q, dq, q_start, dq_start, zd_prev)
+            zd_prev, zd, q_start, dq_start = zd, zd_new, q, dq
         return z
 
     cpu_ref, _, z_ref = timed(lambda: loop(functools.partial(_reference_step, model, friction)))
@@ -270,8 +287,51 @@ def cost_versus_n(duration, sizes, figures):
               f'({servo / n:5.2f}), reference servo_step {reference:7.1f} us')
 
 
-def _reference_step(model, friction, z, zd, q, dq):
-    return servo_step(model, friction, SERVO, z, zd, q, dq, DT)
+def _reference_step(model, friction, z, zd, q, dq, q_start, dq_start, zd_prev):
+    return servo_step(model, friction, SERVO, z, zd, q, dq, DT, q_start=q_start, dq_start=dq_start,
+                      zd_prev=zd_prev)
+
+
+def committed_integrators(commit=BEFORE_COMMIT):
+    """The integrators module of ``commit``, loaded from git into this process (None without git)."""
+    root = pathlib.Path(__file__).resolve().parents[1]
+    try:
+        source = subprocess.run(['git', 'show', f'{commit}:snake_sim/snake_sim/core/integrators.py'],
+                                cwd=root, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        print(f'   (commit {commit} not available: no before/after comparison)')
+        return None
+    module = types.ModuleType(f'snake_sim.core._integrators_{commit}')
+    module.__package__ = 'snake_sim.core'
+    exec(compile(source, f'{commit}:integrators.py', 'exec'), module.__dict__)
+    return module
+
+
+def before_after_loops(before, model, friction, q_refs, dq_refs, rounds=7):
+    """CPU us per step of the workspace of ``before`` (``step(z, zd, q_ref, dq_ref)``) and of the
+    current one on the same gait: best of ``rounds``, the two alternating (a shared machine's load
+    then weighs on both alike)."""
+    old_workspace = before.ServoStepWorkspace(model, friction, SERVO, DT)
+    workspace = ServoStepWorkspace(model, friction, SERVO, DT)
+
+    def old_loop():
+        z, zd = gait_start(model)
+        for q, dq in zip(q_refs, dq_refs):
+            z, zd, _ = old_workspace.step(z, zd, q, dq)
+        return z
+
+    def new_loop():
+        z, zd = gait_start(model)
+        zd_prev, q_start, dq_start = zd, q_refs[0], dq_refs[0]
+        for q, dq in zip(q_refs, dq_refs):
+            z, zd_new, _ = workspace.step(z, zd, q, dq, q_start, dq_start, zd_prev)
+            zd_prev, zd, q_start, dq_start = zd, zd_new, q, dq
+        return z
+    best = [np.inf, np.inf]
+    for _ in range(rounds):
+        for i, loop in enumerate((old_loop, new_loop)):
+            best[i] = min(best[i], timed(loop)[0])
+    return best[0] / len(q_refs) * 1e6, best[1] / len(q_refs) * 1e6
 
 
 def main(argv=None):

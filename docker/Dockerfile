@@ -60,6 +60,7 @@ RUN python3 -m pip install --no-cache-dir --break-system-packages \
 
 WORKDIR /ws
 COPY snake_description src/snake_description
+COPY snake_energy src/snake_energy
 COPY snake_gait src/snake_gait
 COPY snake_sim src/snake_sim
 COPY snake_hw_bridge src/snake_hw_bridge

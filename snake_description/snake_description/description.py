@@ -16,6 +16,10 @@ from typing import Any, Mapping
 import yaml
 
 SCHEMA_VERSION = 1
+# m/s^2, standard gravity (CGPM 1901). The one g of the stack: the Coulomb friction's
+# normal load and the cost of transport read ``SnakeDescription.gravity``, which is this
+# unless the YAML's ``environment.gravity`` says otherwise.
+STANDARD_GRAVITY = 9.80665
 DEFAULT_DESCRIPTION_PATH = Path(__file__).resolve().parent / 'config' / 'snake.yaml'
 
 
@@ -87,6 +91,7 @@ class SnakeDescription:
     surfaces: Mapping[str, Surface]
     default_surface: str
     source: str = '<memory>'
+    gravity: float = STANDARD_GRAVITY   # m/s^2, downward (REP-103 -z)
 
     @property
     def n_joints(self) -> int:
@@ -211,10 +216,15 @@ def parse_description(data: Any, source: str = '<memory>') -> SnakeDescription:
     if default_surface not in surfaces:
         raise surfaces_section.error('default', f'{default_surface!r} is not a listed surface')
 
+    # Optional: descriptions written before it existed get standard gravity.
+    gravity = root.section('environment').positive('gravity') if 'environment' in root.keys() \
+        else STANDARD_GRAVITY
+
     return SnakeDescription(
         robot_name=root.str('robot_name'), n_links=n_links, link=link,
         joint_names=tuple(names), limits=limits, servo=gains, can=can_spec,
-        gait=gait_defaults, surfaces=surfaces, default_surface=default_surface, source=source)
+        gait=gait_defaults, surfaces=surfaces, default_surface=default_surface, source=source,
+        gravity=gravity)
 
 
 def _check_pos(key: str, value: Any) -> float:

@@ -44,5 +44,6 @@ BASE_FRAME = 'base_link'
 ENERGY_MONITOR_NODE = 'energy_monitor'
 ENERGY_FIGURE_NAMES = ('power_in', 'power_in_peak', 'work_positive', 'work_negative', 'speed',
                        'heading_rate', 'cost_of_transport', 'tow_efficiency', 'period_s',
-                       'energy_total', 'power_instant', 'power_per_joint')
+                       'energy_total', 'power_instant', 'power_per_joint', 'arc_speed',
+                       'turning_radius')
 ENERGY_TOPICS = tuple(f'/{ENERGY_MONITOR_NODE}/{name}' for name in ENERGY_FIGURE_NAMES)

@@ -8,23 +8,23 @@ against the 1 kHz per-step mean (the summed serpenoid power is smooth: peak
 within 10 % of the mean); 1 % against the energy balance P_L + dK_E/T, which
 the fixed-step integrator closes to ~0.2 %.
 """
-import time
 
 import numpy as np
 import pytest
 
+import snake_sim.core as sim_core
 from snake_description import interface
 from snake_description.description import load_description
 from snake_gait.core import PAPER_EFFICIENT_GAIT, serpenoid
 from snake_gait.core.energy import detect_period, energy_figures
-
-sim_core = pytest.importorskip('snake_sim.core')
 
 ROBOT = load_description()
 GAIT = PAPER_EFFICIENT_GAIT
 PERIOD = GAIT.period
 DT = 1e-3
 PUBLISH_EVERY = 10   # 100 Hz of joint states, as sim_node publishes
+# Published figures compared with the core's own on the same stream.
+COMPARED = ('period_s', 'speed', 'arc_speed', 'heading_rate', 'cost_of_transport', 'tow_efficiency')
 
 
 @pytest.fixture(scope='module')
@@ -92,7 +92,10 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
     monitor = launch_node('snake_gait', 'energy_monitor', params={'window_s': 100.0})
     monitor.wait_for_output('energy_monitor: window', timeout=30)
     diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
-    power_in_msgs = ros_node.collect(Float64, '/energy_monitor/power_in')
+    figure_msgs = {name: ros_node.collect(Float64, f'/energy_monitor/{name}')
+                   for name in COMPARED + ('power_in',)}
+    power_in_msgs = figure_msgs['power_in']
+    echoes = ros_node.collect(Float64, '/energy_monitor/power_instant')
     joint_pub = ros_node.create_publisher(JointState, interface.JOINT_STATES_TOPIC, 100)
     odom_pub = ros_node.create_publisher(Odometry, interface.ODOM_TOPIC, 100)
     assert ros_node.wait_for_match(joint_pub, 20) and ros_node.wait_for_match(odom_pub, 20)
@@ -101,8 +104,8 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
 
     def send(state):
         stamp = clock.stamp(state.t)
+        odom_pub.publish(conversions.odometry(state, stamp))       # REP-105 base_link pose
         joint_pub.publish(conversions.joint_state(state, ROBOT.joint_names, stamp))
-        odom_pub.publish(conversions.odometry(state, stamp))
 
     def monitor_values():
         for msg in reversed(diagnostics):
@@ -116,11 +119,15 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
     warm_up = ros_node.create_timer(0.05, lambda: send(steady[0]))
     assert ros_node.spin_until(lambda: monitor_values().get('samples') == '1', 15)
     ros_node.destroy_timer(warm_up)
-    next_send = time.monotonic()
-    for state in steady[1:]:                  # 500 Hz: five times real time
-        send(state)
-        next_send += 0.002
-        ros_node.spin_until(lambda due=next_send: time.monotonic() >= due, 1.0)
+    # Lockstep: each joint state is echoed on ~/power_instant (its own sum tau*dphi) before
+    # the next goes out, so a busy machine cannot overflow a best-effort queue; a sample
+    # not echoed is sent again (the monitor ignores a repeated stamp).
+    for state in steady[1:]:
+        expected = float(np.dot(state.joint_velocities, state.joint_efforts))
+        for _ in range(5):
+            send(state)
+            if ros_node.spin_until(lambda e=expected: echoes and echoes[-1].data == e, 2.0):
+                break
 
     assert ros_node.spin_until(lambda: monitor_values().get('samples') == str(len(steady)), 15), \
         f'monitor saw {monitor_values().get("samples")} of {len(steady)} joint states'
@@ -132,12 +139,15 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
     t, q, dq, tau, com, heading = arrays(steady)
     period = detect_period(t, q)
     assert period == pytest.approx(PERIOD, rel=2e-3)
+    # The monitor's figures, published as float64, are the core's on the same stream:
+    # from the COM the simulator computed as much as from /odom's base_link pose.
     offline = energy_figures(t, dq, tau, period_s=period, skip_periods=0, com_t=t, com_xy=com,
                              com_heading=heading, total_mass=ROBOT.total_mass,
-                             c_t=ROBOT.surface().c_t)
+                             c_t=ROBOT.surface().c_t, gravity=ROBOT.gravity)
     assert power_in_msgs[-1].data == pytest.approx(offline.power_in, rel=1e-9)
-    for key in ('period_s', 'speed', 'cost_of_transport', 'tow_efficiency', 'work_positive'):
-        assert float(values[key]) == pytest.approx(getattr(offline, key), rel=1e-5), key
+    for key in COMPARED:
+        assert figure_msgs[key][-1].data == pytest.approx(getattr(offline, key), rel=1e-6, abs=1e-9), key
+    assert float(values['work_positive']) == pytest.approx(offline.work_positive, rel=1e-5)
     assert int(values['periods_averaged']) == offline.periods_averaged == 2
     power_in, _, _ = exact_means(exact, offline.window_start_s, offline.window_end_s)
     assert power_in_msgs[-1].data == pytest.approx(power_in, rel=1e-3)

@@ -3,7 +3,9 @@
 A thin argparse front over :func:`snake_sim.core.rollout.simulate` (ROS-free).
 Defaults come from the robot description (links, geometry, default surface)
 and the paper's efficient gait (alpha 0.7, beta 0.8, gamma 0, omega 3.0).
-With ``--json`` it prints one JSON object, SI units (non-finite values as null);
+With ``--json`` it prints one JSON object, SI units (non-finite values as null;
+definitions in :mod:`snake_energy.core.figures`: ``speed`` is the net COM
+displacement over the averaged whole periods / their duration, + toward the head);
 ``--trajectory FILE`` writes the time series (``.npz`` or ``.csv``, see
 docs/dynamics.md). Bad options: a one-line error on stderr and exit code 2.
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -30,13 +33,24 @@ JSON_KEYS = ('speed', 'heading_rate', 'turning_radius', 'power_in', 'power_posit
              'power_loss', 'kinetic_energy', 'loss_ratio', 'cost_of_transport', 'tow_efficiency',
              'tracking_error_rms', 'tracking_error_percent', 'energy_balance_residual',
              'energy_balance_residual_j', 'work_in', 'work_loss', 'periods_averaged', 'window_start',
-             'window_end', 'wall_time')
-_UNITS = {'speed': 'm/s', 'heading_rate': 'rad/s', 'turning_radius': 'm', 'power_in': 'W',
+             'window_end', 'wall_time', 'arc_speed')
+_UNITS = {'speed': 'm/s', 'arc_speed': 'm/s', 'heading_rate': 'rad/s', 'turning_radius': 'm', 'power_in': 'W',
           'power_positive': 'W', 'power_negative': 'W', 'power_loss': 'W', 'kinetic_energy': 'J',
           'loss_ratio': '1/s', 'tracking_error_rms': 'rad', 'tracking_error_percent': '%',
           'energy_balance_residual_j': 'J', 'work_in': 'J', 'work_loss': 'J', 'window_start': 's',
           'window_end': 's', 'wall_time': 's'}
 TRAJECTORY_SUFFIXES = ('.npz', '.csv')
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
+# Geometry the model is meant for (m, kg, links); beyond, the figures overflow or the
+# run never ends. Checked before anything is built.
+LINK_LENGTH_RANGE_M = (1e-3, 10.0)
+LINK_MASS_RANGE_KG = (1e-3, 1e3)
+LINKS_RANGE = (2, 100)
+# Run cost: steps x links^2 work units; the default run (20 s, dt 1e-3, 9 links,
+# 1.6e6 units) takes ~0.9 s here, so the limit (~10 min) is MAX_WORK_UNITS.
+SECONDS_PER_WORK_UNIT = 5.6e-7
+MAX_WORK_UNITS = 1e9
 
 
 class UsageError(Exception):
@@ -78,7 +92,35 @@ def build_parser() -> argparse.ArgumentParser:
                    help='transient gait periods skipped before averaging (>= 2)')
     p.add_argument('--trajectory', type=Path, metavar='FILE', help='write the time series (.npz or .csv)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--allow-beyond-limits', action='store_true',
+                   help="accept 2 alpha + |gamma| beyond the description's joint position limit")
+    p.add_argument('--force', action='store_true',
+                   help=f'run even if estimated beyond {MAX_WORK_UNITS:.0e} work units '
+                        f'(~{MAX_WORK_UNITS * SECONDS_PER_WORK_UNIT / 60:.0f} min)')
     return p
+
+
+def _in_range(option: str, value, low, high, unit: str) -> None:
+    if value is not None and not low <= value <= high:
+        unit = f' {unit}' if unit else ''
+        raise UsageError(f'{option}: must be in [{low:g}, {high:g}]{unit}, got {value:g}')
+
+
+def check_trajectory_output(path: Path) -> None:
+    """Refuse an output that cannot be written, before the run (its results would be lost)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.is_dir():
+            raise UsageError(f'--trajectory: {path} is a directory')
+        with open(path, 'ab'):
+            pass
+    except OSError as exc:
+        raise UsageError(f'--trajectory: cannot write {path}: {exc.strerror or exc}') from None
+
+
+def estimated_work(duration: float, dt: float, n_links: int) -> float:
+    """Work units of a run (steps x links^2), see SECONDS_PER_WORK_UNIT."""
+    return duration / dt * n_links ** 2
 
 
 def _setup(args):
@@ -86,8 +128,13 @@ def _setup(args):
         raise UsageError(f'--trajectory: file must end in {" or ".join(TRAJECTORY_SUFFIXES)}')
     if args.links is not None and args.links < 2:
         raise UsageError(f'--links: must be >= 2, got {args.links}')
+    _in_range('--links', args.links, *LINKS_RANGE, '')
+    _in_range('--link-length', args.link_length, *LINK_LENGTH_RANGE_M, 'm')
+    _in_range('--link-mass', args.link_mass, *LINK_MASS_RANGE_KG, 'kg')
     if args.dt > 0.05:
         raise UsageError(f'--dt: must be <= 0.05 s, got {args.dt}')
+    if args.trajectory is not None:
+        check_trajectory_output(args.trajectory)
     try:
         description = load_description().with_overrides(n_links=args.links, length=args.link_length,
                                                           mass=args.link_mass)
@@ -101,7 +148,33 @@ def _setup(args):
             kind=args.friction, paper_torque=args.paper_torque)
     except (DescriptionError, ValueError) as exc:
         raise UsageError(str(exc)) from None
+    limit = description.limits.position
+    reach = 2 * params.alpha + abs(params.gamma)
+    if reach > limit and not args.allow_beyond_limits:
+        # The gait node's rule (snake_gait GaitSettings): the joints would hit their stops.
+        raise UsageError(f'2*alpha + |gamma| = {reach:g} rad is beyond the joint limit '
+                         f'{limit:g} rad (the gait node refuses it); --allow-beyond-limits '
+                         f'to simulate it anyway')
+    work = estimated_work(args.duration, args.dt, description.n_links)
+    if work > MAX_WORK_UNITS and not args.force:
+        raise UsageError(f'run estimated at {work:.3g} work units (~{_duration_text(work)}), '
+                         f'beyond the limit {MAX_WORK_UNITS:.0e}: shorten --duration, raise '
+                         f'--dt, fewer --links, or --force')
     return description, params, friction
+
+
+def _duration_text(work: float) -> str:
+    seconds = work * SECONDS_PER_WORK_UNIT
+    for unit, size in (('years', 3.15e7), ('days', 86400.0), ('h', 3600.0), ('min', 60.0)):
+        if seconds >= size:
+            return f'{seconds / size:.3g} {unit}'
+    return f'{seconds:.3g} s'
+
+
+def diverged(summary: dict) -> bool:
+    """The run's averaged figures are not finite: the integration blew up."""
+    return not all(isinstance(summary.get(k), (int, float)) and math.isfinite(summary[k])
+                   for k in ('speed', 'power_in'))
 
 
 def write_trajectory(path: Path, trajectory: dict) -> None:
@@ -126,6 +199,14 @@ def write_trajectory(path: Path, trajectory: dict) -> None:
 
 def main(argv=None) -> int:
     try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print('simulate: interrupted', file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv) -> int:
+    try:
         args = build_parser().parse_args(argv)
         description, params, friction = _setup(args)
         result = simulate(SnakeModel.from_description(description), friction, params,
@@ -138,9 +219,13 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f'simulate: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
-    except (FloatingPointError, RuntimeError) as exc:
+    except (FloatingPointError, RuntimeError, OverflowError) as exc:
         print(f'simulate: failed: {exc}', file=sys.stderr)
-        return 1
+        return EXIT_FAILED
+    if diverged(result.summary):
+        print(f'simulate: failed: {args.mode} simulation diverged (speed and power not '
+              f'finite); reduce --dt, --omega or the friction coefficients', file=sys.stderr)
+        return EXIT_FAILED
     figures = dict(result.summary, wall_time=result.wall_time)
     if args.trajectory is not None:
         write_trajectory(args.trajectory, result.trajectory)

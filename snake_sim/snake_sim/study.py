@@ -27,6 +27,7 @@ import numpy as np
 import yaml
 
 from snake_description.description import DescriptionError, load_description
+from snake_energy.core.figures import cost_of_transport
 
 from .cli_types import positive_number
 from .study_core import output, studies
@@ -188,16 +189,20 @@ def _figure6(args, description, base, evaluate, pmap, factory, folder):
     results = studies.figure6(base, gaits, duration)
     rows = [{'gait': name, 'alpha': gaits[name].alpha, 'beta': gaits[name].beta,
              'gamma': gaits[name].gamma, 'omega': gaits[name].omega,
-             **{k: s[k] for k in ('speed', 'heading_rate', 'turning_radius', 'power_in',
-                                  'tracking_error_percent', 'cost_of_transport')}}
+             **{k: s[k] for k in ('speed', 'arc_speed', 'heading_rate', 'turning_radius', 'power_in',
+                                  'tracking_error_percent')},
+             # On a circle the net displacement is a chord: the cost per distance travelled
+             # uses the speed along the path.
+             'cost_of_transport_along_path': cost_of_transport(s['power_in'], base.total_mass,
+                                                               s['arc_speed'], description.gravity)}
             for name, (s, _) in results.items()]
     trajectories = {name: {k: np.asarray(v)[::20].tolist() for k, v in t.items()
                            if k in ('t', 'com_x', 'com_y', 'joint_positions', 'joint_reference')}
                     for name, (_, t) in results.items()}
     output.write_results(folder, 'figure6', rows, {'case': dataclasses.asdict(base),
                                                    'trajectories': trajectories}, _plot_figure6)
-    return output.format_table(rows, ['gait', 'omega', 'speed', 'turning_radius', 'power_in',
-                                      'tracking_error_percent'])
+    return output.format_table(rows, ['gait', 'omega', 'arc_speed', 'speed', 'turning_radius', 'power_in',
+                                      'cost_of_transport_along_path', 'tracking_error_percent'])
 
 
 def _optimize(args, description, base, evaluate, pmap, factory, folder):

@@ -31,7 +31,7 @@ def test_json_output_has_the_contract_keys_in_si_units():
     assert figures['speed'] > 0.1                      # m/s, towards the head
     assert figures['power_loss'] > 0 and figures['kinetic_energy'] > 0
     assert math.isclose(figures['loss_ratio'], figures['power_loss'] / figures['kinetic_energy'])
-    weight = 9 * 0.4 * 9.81
+    weight = 9 * 0.4 * 9.80665          # the description's g (environment.gravity)
     assert math.isclose(figures['cost_of_transport'], figures['power_in'] / (weight * figures['speed']))
     assert figures['energy_balance_residual'] < 1e-6
     assert figures['tracking_error_rms'] < 1e-12       # kinematic mode tracks exactly

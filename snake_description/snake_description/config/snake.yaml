@@ -9,6 +9,9 @@
 schema_version: 1
 robot_name: snake9
 
+environment:
+  gravity: 9.80665         # m/s^2, standard g: Coulomb normal load, cost of transport
+
 links:
   count: 9                 # nine modules = nine links, eight joints
   # Length joint-to-joint. The paper gives no L. 0.10 m is the pitch of a module
@@ -46,13 +49,15 @@ gait:
   # Linear velocity calibration for /cmd_vel steering in gait_mode manual
   # (gait_mode efficient uses the energy study's gait map instead):
   # forward speed = speed_per_omega * omega, turn rate = yaw_rate_per_gamma *
-  # omega * gamma. Measured with `simulate` (kinematic, paper_efficient surface,
-  # the paper's efficient shape alpha 0.7, beta 0.8): 0.0421 m/s at 1.5 rad/s,
-  # 0.0825 m/s at 3 rad/s; heading rate 0.337 rad/s at omega 3, gamma 0.1.
-  speed_per_omega: 0.0275  # m/s per rad/s
-  yaw_rate_per_gamma: 1.12 # (rad/s) per (rad/s * rad)
+  # omega * gamma. Measured with `simulate --mode servo` (as the sim stack runs;
+  # paper_efficient surface, the paper's efficient shape alpha 0.7, beta 0.8; net
+  # speed over whole periods): 0.04051 m/s at 1.5 rad/s, 0.08027 m/s at 3 rad/s;
+  # heading rate 0.1737 rad/s at omega 1.5 and 0.3423 rad/s at omega 3, gamma 0.1.
+  # snake_sim/test/test_calibration.py re-simulates these points.
+  speed_per_omega: 0.0269  # m/s per rad/s
+  yaw_rate_per_gamma: 1.14 # (rad/s) per (rad/s * rad)
   max_omega: 4.0           # rad/s
-  amplitude_rate: 0.5      # rad/s, slew limit of alpha and gamma changes
+  amplitude_rate: 0.5      # rad/s, slew limit of alpha, beta and gamma changes
   ramp_time: 2.0           # s, start-from-straight / stop-to-straight ramp
 
 surfaces:

@@ -1,5 +1,5 @@
 """ROS-free gait core: NumPy only, importable without rclpy."""
-from .ramps import GaitGenerator, GaitSample, GaitState  # noqa: F401
+from .ramps import GaitGenerator, GaitSample, GaitState, stream_first_points  # noqa: F401
 from .serpenoid import (  # noqa: F401
     PAPER_EFFICIENT_GAIT,
     PAPER_FIG3_GAIT,

@@ -1,26 +1,21 @@
-"""Mechanical energy figures from joint states (and odometry when there is one).
+"""Mechanical energy figures from joint states (and a pose source when there is one).
 
-ROS-free (NumPy only). The same functions serve the live energy monitor
-(``energy_monitor`` node, sim or hardware), the bag report and the tests, so a
-figure means the same thing everywhere.
+ROS-free (NumPy only). The live energy monitor (``energy_monitor`` node, sim or
+hardware), the bag report and the tests use these functions; every figure is
+defined once, in :mod:`snake_energy.core.figures`, which the dynamics core's
+rollouts use too, so the simulator and the robot agree by construction.
 
-Signals, all SI: ``t`` s, joint velocities ``dq`` rad/s and efforts ``tau``
-N*m with shape (T, n_joints) (joint 1 = tail, array index 0); COM position m
-in the odom frame; heading rad (REP-103, CCW positive).
+Signals, all SI: ``t`` s, joint positions rad, velocities ``dq`` rad/s and
+efforts ``tau`` N*m with shape (T, n_joints) (joint 1 = tail, array index 0).
+Pose sources (REP-105): the URDF ``base_link`` pose (link 1's tail tip, link 1's
+yaw) in ``odom`` as /odom carries it, from which the COM and the body heading are
+computed with the description's kinematics; or a COM track directly.
 
-Averaging window (:func:`averaging_window`):
-  * with a gait period P: skip ``skip_periods`` periods from the first sample
-    (the start-up transient; 2 by default, as the dynamics core does), then
-    average over the largest whole number of periods that fits. If none fits
-    after the skip, the figures cover what is left after the skip (or the whole
-    record if nothing is left) and ``periods_averaged`` is 0, which marks them
-    as not a whole-period average;
-  * without a period: the whole record, ``periods_averaged`` = 0.
-Means are exact integrals of the piecewise-linear interpolant of the samples
-over the window (trapezoid rule with the window ends interpolated), divided by
-the window length; positive and negative work clip the interpolated power at
-the samples, so a zero crossing between two samples costs at most one sample
-interval's worth of error.
+Averaging window: :func:`snake_energy.core.figures.averaging_window` (skip
+``skip_periods`` periods, 2 by default as in the dynamics core, then whole
+periods; ``periods_averaged`` 0 marks a window that is not whole periods). Means
+are exact integrals of the piecewise-linear interpolant of the samples over the
+window; positive and negative work clip the interpolated power at the samples.
 """
 from __future__ import annotations
 
@@ -31,11 +26,10 @@ from typing import Sequence
 
 import numpy as np
 
-# scipy's trapezoid, not np.trapezoid: NumPy 1.26 (Ubuntu 24.04, the Docker
-# image) has only np.trapz, and scipy.integrate.trapezoid exists in both.
-from scipy.integrate import trapezoid
+from snake_description.description import STANDARD_GRAVITY
+from snake_energy.core import figures as fig
+from snake_energy.core.figures import window_integral
 
-STANDARD_GRAVITY = 9.80665  # m/s^2
 NAN = math.nan
 
 
@@ -43,7 +37,8 @@ NAN = math.nan
 class EnergyFigures:
     """Energy and locomotion figures over one averaging window (SI units).
 
-    Fields that need an input that was not given are NaN (see each field).
+    Fields that need an input that was not given are NaN (see each field);
+    definitions in :mod:`snake_energy.core.figures`.
     """
     duration_s: float              # s, length of the averaging window
     periods_averaged: int          # whole gait periods in the window (0: not period-aligned)
@@ -52,14 +47,16 @@ class EnergyFigures:
     work_positive: float           # J, integral of max(P_in, 0)
     work_negative: float           # J, integral of min(P_in, 0) (<= 0, regenerative)
     power_per_joint: tuple         # W, mean of tau_i * dphi_i per joint, tail to head
-    speed: float                   # m/s, COM speed along its path (NaN without odometry)
-    heading_rate: float            # rad/s, CCW positive (NaN without odometry)
-    cost_of_transport: float       # 1, P_in / (m_total g v) (NaN without mass or speed)
+    speed: float                   # m/s, net COM displacement / time, + toward the head (NaN: no pose)
+    heading_rate: float            # rad/s, body rotation / time, CCW positive (NaN: no heading)
+    cost_of_transport: float       # 1, P_in / (m_total g |v|) (NaN without mass or speed)
     tow_efficiency: float          # 1, C_T m_total v^2 / P_in (NaN unless c_t given)
     tracking_error_rms: float      # rad, RMS of q - q_ref over joints and time
     tracking_error_percent: float  # %, tracking_error_rms / joint amplitude (2*alpha)
     period_s: float = NAN          # s, gait period used (given or detected; NaN if none)
     window_start_s: float = NAN    # s, time of the window start (same clock as t)
+    arc_speed: float = NAN         # m/s, summed per-period chords / time (path speed on a curve)
+    turning_radius: float = NAN    # m, arc_speed / heading_rate (inf: straight)
 
     @property
     def window_end_s(self) -> float:
@@ -82,41 +79,12 @@ class EnergyFigures:
 
 def averaging_window(t_first: float, t_last: float, period_s: float | None = None,
                      skip_periods: int = 2) -> tuple[float, float, int]:
-    """(start s, end s, whole periods) of the window, by the rule in the module doc."""
-    if not t_last >= t_first:
-        raise ValueError(f'window end {t_last} before its start {t_first}')
-    if period_s is None or not math.isfinite(period_s):
-        return t_first, t_last, 0
-    if not period_s > 0:
-        raise ValueError(f'period_s must be > 0, got {period_s}')
+    """(start s, end s, whole periods): :func:`snake_energy.core.figures.averaging_window`."""
     if isinstance(skip_periods, bool) or not isinstance(skip_periods, int) or skip_periods < 0:
         raise ValueError(f'skip_periods must be an integer >= 0, got {skip_periods!r}')
-    start = t_first + skip_periods * period_s
-    if start >= t_last:
-        return t_first, t_last, 0
-    # The small slack keeps a record of exactly k periods from rounding to k - 1.
-    periods = int(math.floor((t_last - start) / period_s + 1e-9))
-    if periods < 1:
-        return start, t_last, 0
-    return start, min(start + periods * period_s, t_last), periods
-
-
-def window_integral(t: np.ndarray, y: np.ndarray, start: float, end: float) -> np.ndarray:
-    """Integral over [start, end] of the piecewise-linear interpolant of y(t).
-
-    t: (T,) increasing; y: (T,) or (T, k). Returns a scalar or (k,) array.
-    """
-    grid, values = _window_samples(t, y, start, end)
-    return trapezoid(values, grid, axis=0)
-
-
-def _window_samples(t, y, start, end):
-    """The samples inside (start, end) with the interpolated end points added."""
-    inside = (t > start) & (t < end)
-    grid = np.concatenate(([start], t[inside], [end]))
-    y2 = y.reshape(len(t), -1)
-    values = np.column_stack([np.interp(grid, t, column) for column in y2.T])
-    return grid, values.reshape((len(grid),) + y.shape[1:])
+    if period_s is not None and math.isfinite(period_s) and not period_s > 0:
+        raise ValueError(f'period_s must be > 0, got {period_s}')
+    return fig.averaging_window(t_first, t_last, period_s, skip_periods)
 
 
 def detect_period(t, q, *, min_amplitude: float = 0.02) -> float | None:
@@ -161,17 +129,21 @@ def _rising_crossings(t: np.ndarray, x: np.ndarray, hysteresis: float) -> np.nda
 
 def energy_figures(t, joint_velocities, joint_efforts, *, period_s: float | None = None,
                    skip_periods: int = 2, com_t=None, com_xy=None, com_heading=None,
+                   base_t=None, base_pose=None, link_length: float | None = None,
                    total_mass: float | None = None, c_t: float | None = None,
-                   joint_positions=None, joint_reference=None,
+                   gravity: float = STANDARD_GRAVITY, joint_positions=None, joint_reference=None,
                    joint_amplitude: float | None = None) -> EnergyFigures:
     """Energy figures of a joint-state record (see the module doc for the window).
 
     t: s (T,), strictly increasing. joint_velocities rad/s, joint_efforts N*m:
-    (T, n). com_t s (K,), com_xy m (K, 2), com_heading rad (K,), optional: give
-    com_t and com_xy for speed, cost of transport and tow efficiency; heading
-    rate comes from com_heading, or without it from the direction of the
-    per-period COM displacement. total_mass kg; c_t 1/s (the viscous tangential
-    coefficient; tow efficiency is defined for viscous friction only).
+    (T, n). A pose source gives speed, heading rate, cost of transport and tow
+    efficiency: either ``base_t`` s (K,) with ``base_pose`` (K, 3) [x m, y m, yaw rad]
+    of the URDF base_link in odom (REP-105, what /odom carries), plus
+    ``joint_positions`` and ``link_length`` m for the body's COM and heading; or a COM
+    track ``com_t`` s (K,), ``com_xy`` m (K, 2) with the body heading ``com_heading``
+    rad (K,) (without it the speed is unsigned and the heading rate NaN).
+    total_mass kg; c_t 1/s (the viscous tangential coefficient; tow efficiency is
+    defined for viscous friction here); gravity m/s^2 (the description's).
     joint_positions and joint_reference rad (T, n) on the same times give the
     tracking error; joint_amplitude rad (2*alpha) its percentage.
     """
@@ -187,37 +159,34 @@ def energy_figures(t, joint_velocities, joint_efforts, *, period_s: float | None
     duration = end - start
     if not duration > 0:
         return EnergyFigures.empty(n_joints)
+    q = None if joint_positions is None else _as_signal('joint_positions', joint_positions, len(t))
 
-    joint_power = tau * dq
-    grid, joint_power_w = _window_samples(t, joint_power, start, end)
+    grid, joint_power_w = fig.window_samples(t, fig.joint_power(tau, dq), start, end)
     power = joint_power_w.sum(axis=1)
-    power_in = float(trapezoid(power, grid)) / duration
-    power_per_joint = tuple(float(v) for v in trapezoid(joint_power_w, grid, axis=0) / duration)
-    work_positive = float(trapezoid(np.maximum(power, 0.0), grid))
-    work_negative = float(trapezoid(np.minimum(power, 0.0), grid))
+    power_in = float(fig.window_mean(grid, power, start, end))
+    power_per_joint = tuple(float(v) for v in fig.window_mean(grid, joint_power_w, start, end))
+    work_positive = float(window_integral(grid, np.maximum(power, 0.0), start, end))
+    work_negative = float(window_integral(grid, np.minimum(power, 0.0), start, end))
 
-    speed, heading_rate = NAN, NAN
-    if com_t is not None or com_xy is not None:
-        if com_t is None or com_xy is None:
-            raise ValueError('give both com_t and com_xy, or neither')
-        speed, heading_rate = _com_motion(_as_times('com_t', com_t), com_xy, com_heading,
-                                          start, end, periods, period_s)
+    boundaries = fig.window_boundaries(start, period_s, periods, end)
+    motion = _locomotion(t, q, boundaries, com_t, com_xy, com_heading, base_t, base_pose,
+                         link_length)
+    speed = motion['speed']
     mass = NAN if total_mass is None else _positive('total_mass', total_mass)
-    cost_of_transport = _ratio(power_in, mass * STANDARD_GRAVITY * speed)
+    cost_of_transport = fig.cost_of_transport(power_in, mass, speed, gravity)
     tow_efficiency = NAN
     if c_t is not None:
-        tow_efficiency = _ratio(_positive('c_t', c_t) * mass * speed ** 2, power_in)
+        tow_efficiency = fig.tow_efficiency(power_in, mass, speed, c_t=_positive('c_t', c_t))
 
     error_rms, error_percent = NAN, NAN
-    if joint_positions is not None or joint_reference is not None:
-        if joint_positions is None or joint_reference is None:
-            raise ValueError('give both joint_positions and joint_reference, or neither')
-        q = _as_signal('joint_positions', joint_positions, len(t))
+    if joint_reference is not None:
+        if q is None:
+            raise ValueError('joint_reference needs joint_positions')
         q_ref = _as_signal('joint_reference', joint_reference, len(t))
         if q.shape != q_ref.shape:
             raise ValueError(f'joint_positions {q.shape} and joint_reference {q_ref.shape} differ')
         squared = np.mean((q - q_ref) ** 2, axis=1)
-        error_rms = math.sqrt(max(float(window_integral(t, squared, start, end)) / duration, 0.0))
+        error_rms = math.sqrt(max(float(fig.window_mean(t, squared, start, end)), 0.0))
         if joint_amplitude is not None:
             error_percent = 100.0 * error_rms / _positive('joint_amplitude', joint_amplitude)
 
@@ -225,48 +194,71 @@ def energy_figures(t, joint_velocities, joint_efforts, *, period_s: float | None
         duration_s=float(duration), periods_averaged=periods, power_in=power_in,
         power_in_peak=float(power.max()), work_positive=work_positive,
         work_negative=work_negative, power_per_joint=power_per_joint, speed=speed,
-        heading_rate=heading_rate, cost_of_transport=cost_of_transport,
+        heading_rate=motion['heading_rate'], cost_of_transport=cost_of_transport,
         tow_efficiency=tow_efficiency, tracking_error_rms=error_rms,
         tracking_error_percent=error_percent,
-        period_s=NAN if period_s is None else float(period_s), window_start_s=float(start))
+        period_s=NAN if period_s is None else float(period_s), window_start_s=float(start),
+        arc_speed=motion['arc_speed'], turning_radius=motion['turning_radius'])
 
 
-def _com_motion(com_t, com_xy, com_heading, start, end, periods, period_s):
-    """(speed m/s, heading rate rad/s) of the COM over the window.
+_NO_MOTION = {'speed': NAN, 'arc_speed': NAN, 'heading_rate': NAN, 'turning_radius': NAN}
 
-    Over whole periods the speed is the summed length of the per-period
-    displacements (the chord of each cycle: the lateral sway cancels, a turning
-    path is followed); otherwise the net displacement over the window.
-    """
-    xy = np.asarray(com_xy, dtype=float)
-    if xy.shape != (len(com_t), 2):
-        raise ValueError(f'com_xy must have shape ({len(com_t)}, 2), got {xy.shape}')
-    if len(com_t) < 2:
-        return NAN, NAN
-    # Odometry may be sampled on other instants than joint states; accept a
-    # window that overruns the odometry by up to one odometry interval.
-    slack = float(np.median(np.diff(com_t)))
-    if com_t[0] > start + slack or com_t[-1] < end - slack:
-        return NAN, NAN
-    boundaries = start + period_s * np.arange(periods + 1) if periods else np.array([start, end])
+
+def _locomotion(t, q, boundaries, com_t, com_xy, com_heading, base_t, base_pose, link_length):
+    """:func:`snake_energy.core.figures.locomotion` from whichever pose source was given."""
+    if base_t is not None or base_pose is not None:
+        if base_t is None or base_pose is None or q is None or link_length is None:
+            raise ValueError('a base pose needs base_t, base_pose, joint_positions and link_length')
+        base_t, pose = _track('base_t', base_t, 'base_pose', base_pose, 3)
+        if not _covers(base_t, boundaries):
+            return dict(_NO_MOTION)
+        # The body's COM and heading at each pose sample (joint angles interpolated to its
+        # stamp), then interpolated at the boundaries as the dynamics core does.
+        pose = np.column_stack([pose[:, :2], np.unwrap(pose[:, 2])])
+        q_at = np.column_stack([np.interp(base_t, t, column) for column in q.T])
+        com, heading = fig.body_com_and_heading(pose, q_at, _positive('link_length', link_length))
+        return fig.locomotion_from_samples(base_t, com, heading, boundaries)
+    if com_t is None and com_xy is None:
+        return dict(_NO_MOTION)
+    if com_t is None or com_xy is None:
+        raise ValueError('give both com_t and com_xy, or neither')
+    com_t, xy = _track('com_t', com_t, 'com_xy', com_xy, 2)
+    if not _covers(com_t, boundaries):
+        return dict(_NO_MOTION)
+    if com_heading is not None:
+        return fig.locomotion_from_samples(com_t, xy, np.asarray(com_heading, dtype=float).reshape(-1),
+                                           boundaries)
+    # No heading: the chords' own directions stand for it (unsigned speed); the heading
+    # rate is how they turn from the first period to the last.
     points = np.column_stack([np.interp(boundaries, com_t, xy[:, k]) for k in range(2)])
     chords = np.diff(points, axis=0)
-    speed = float(np.hypot(chords[:, 0], chords[:, 1]).sum()) / (end - start)
-    heading_rate = NAN
-    if com_heading is not None:
-        heading = np.unwrap(np.asarray(com_heading, dtype=float).reshape(len(com_t)))
-        heading_rate = float(np.interp(end, com_t, heading)
-                             - np.interp(start, com_t, heading)) / (end - start)
-    elif len(chords) >= 2:
-        directions = np.unwrap(np.arctan2(chords[:, 1], chords[:, 0]))
-        heading_rate = float(directions[-1] - directions[0]) / ((len(chords) - 1) * period_s)
-    return float(speed), heading_rate
+    directions = np.unwrap(np.arctan2(chords[:, 1], chords[:, 0]))
+    headings = np.concatenate([directions[:1], 0.5 * (directions[1:] + directions[:-1]), directions[-1:]])
+    motion = fig.locomotion(points, headings, boundaries[-1] - boundaries[0])
+    if len(chords) < 2:
+        return motion | {'heading_rate': NAN, 'turning_radius': NAN}
+    rate = float(directions[-1] - directions[0]) / (boundaries[-2] - boundaries[0])
+    radius = motion['arc_speed'] / rate if abs(rate) * (boundaries[-1] - boundaries[0]) \
+        > fig.TURN_THRESHOLD_RAD else math.inf
+    return motion | {'heading_rate': rate, 'turning_radius': radius}
 
 
-def _ratio(numerator: float, denominator: float) -> float:
-    if not (math.isfinite(numerator) and math.isfinite(denominator)) or denominator <= 0:
-        return NAN
-    return numerator / denominator
+def _track(times_name: str, times, values_name: str, values, columns: int):
+    """(times (K,), values (K, columns)) of a pose source, checked."""
+    times = _as_times(times_name, times)
+    values = np.asarray(values, dtype=float)
+    if values.shape != (len(times), columns):
+        raise ValueError(f'{values_name} must have shape ({len(times)}, {columns}), got {values.shape}')
+    return times, values
+
+
+def _covers(samples_t, boundaries) -> bool:
+    """Whether the samples span the window: pose sources may be sampled on other instants
+    than joint states, so up to one of their intervals of overrun is accepted."""
+    if len(samples_t) < 2:
+        return False
+    slack = float(np.median(np.diff(samples_t)))
+    return samples_t[0] <= boundaries[0] + slack and samples_t[-1] >= boundaries[-1] - slack
 
 
 def _positive(name: str, value: float) -> float:
@@ -306,7 +298,10 @@ class RollingEnergyMonitor:
     gait parameters), else it is detected from the joint angles
     (:func:`detect_period`). skip_periods: periods dropped at the start of the
     window (0 by default: the window rolls past the start-up transient).
-    total_mass kg and c_t 1/s enable cost of transport and tow efficiency.
+    total_mass kg and c_t 1/s enable cost of transport and tow efficiency;
+    gravity m/s^2. link_length m: the odometry pushed is the base_link pose
+    (REP-105, what /odom carries; the COM and heading follow from the joint
+    angles); without it, the odometry is taken as a COM track.
 
     Cumulative input work since the first sample (J, trapezoid over all
     samples, never trimmed) is kept in :attr:`work_total`.
@@ -314,11 +309,14 @@ class RollingEnergyMonitor:
 
     def __init__(self, window_s: float, *, period_s: float | None = None,
                  total_mass: float | None = None, c_t: float | None = None,
-                 skip_periods: int = 0, min_amplitude: float = 0.02):
+                 skip_periods: int = 0, min_amplitude: float = 0.02,
+                 link_length: float | None = None, gravity: float = STANDARD_GRAVITY):
         self.window_s = _positive('window_s', window_s)
         self.period_s = None if period_s is None else _positive('period_s', period_s)
         self.total_mass = None if total_mass is None else _positive('total_mass', total_mass)
         self.c_t = None if c_t is None else _positive('c_t', c_t)
+        self.link_length = None if link_length is None else _positive('link_length', link_length)
+        self.gravity = _positive('gravity', gravity)
         self.skip_periods = skip_periods
         self.min_amplitude = min_amplitude
         self._joints: collections.deque = collections.deque()  # (t, q, dq, tau)
@@ -370,7 +368,8 @@ class RollingEnergyMonitor:
         self._trim(self._joints, sample[0])
 
     def push_odom(self, t: float, x: float, y: float, heading: float) -> None:
-        """One odometry sample: t s, COM x, y m (odom frame), heading rad."""
+        """One odometry sample: t s; x, y m (odom frame), heading rad of base_link (of the
+        COM and body heading when the monitor has no ``link_length``)."""
         t = float(t)
         if self._odom and t <= self._odom[-1][0]:
             if t < self._odom[-1][0]:
@@ -405,10 +404,14 @@ class RollingEnergyMonitor:
             n = len(self._joints[0][1]) if self._joints else 0
             return EnergyFigures.empty(n)
         period = self.current_period()
-        t, _, dq, tau = self._joint_arrays()
+        t, q, dq, tau = self._joint_arrays()
         odom = {}
         if len(self._odom) >= 2:
             o = np.array(self._odom)
-            odom = dict(com_t=o[:, 0], com_xy=o[:, 1:3], com_heading=o[:, 3])
+            if self.link_length is not None:
+                odom = dict(base_t=o[:, 0], base_pose=o[:, 1:4], joint_positions=q,
+                            link_length=self.link_length)
+            else:
+                odom = dict(com_t=o[:, 0], com_xy=o[:, 1:3], com_heading=o[:, 3])
         return energy_figures(t, dq, tau, period_s=period, skip_periods=self.skip_periods,
-                              total_mass=self.total_mass, c_t=self.c_t, **odom)
+                              total_mass=self.total_mass, c_t=self.c_t, gravity=self.gravity, **odom)

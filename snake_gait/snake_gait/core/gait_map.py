@@ -35,7 +35,8 @@ class MapEntry:
     alpha: float           # rad
     beta: float            # rad
     omega: tuple           # rad/s, increasing calibration points
-    speed: tuple           # m/s at each omega with this shape
+    speed: tuple           # m/s at each omega with this shape (net, whole periods)
+    power_in: tuple = ()   # W, mean input power at each omega (empty in older maps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,10 +68,13 @@ class GaitMap:
             try:
                 entry = MapEntry(float(item['ratio']), float(item['alpha']), float(item['beta']),
                                  tuple(float(w) for w in item['omega']),
-                                 tuple(float(v) for v in item['speed']))
+                                 tuple(float(v) for v in item['speed']),
+                                 tuple(float(p) for p in item.get('power_in', ())))
             except (KeyError, TypeError, ValueError) as error:
                 fail(f'entries[{index}]: {error}')
-            values = (entry.ratio, entry.alpha, entry.beta) + entry.omega + entry.speed
+            if entry.power_in and len(entry.power_in) != len(entry.omega):
+                fail(f'entries[{index}]: one power_in per omega, or none')
+            values = (entry.ratio, entry.alpha, entry.beta) + entry.omega + entry.speed + entry.power_in
             if not all(math.isfinite(v) for v in values) or entry.ratio <= 0:
                 fail(f'entries[{index}]: values must be finite and ratio > 0')
             if len(entry.omega) < 1 or len(entry.omega) != len(entry.speed) \
@@ -163,5 +167,6 @@ def map_document(n_links: int, link_length: float, link_mass: float, entries, *,
         'notes': notes,
         'robot': {'n_links': n_links, 'link_length': link_length, 'link_mass': link_mass},
         'entries': [{'ratio': e.ratio, 'alpha': e.alpha, 'beta': e.beta,
-                     'omega': list(e.omega), 'speed': list(e.speed)} for e in entries],
+                     'omega': list(e.omega), 'speed': list(e.speed),
+                     **({'power_in': list(e.power_in)} if e.power_in else {})} for e in entries],
     }

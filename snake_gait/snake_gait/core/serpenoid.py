@@ -8,6 +8,12 @@ reaches a given phase beta/omega seconds before joint i: the body wave travels
 from the head towards the tail, and on anisotropic ground (C_N > C_T) that
 pushes the snake towards its head (+x of the body, REP-103 forward).
 Units: alpha, beta, gamma in rad; omega in rad/s; t in s.
+
+Derivative contract: :func:`serpenoid_at_phase` returns q and its exact first
+and second time derivatives given the shape's own derivatives (alpha', alpha'',
+gamma', gamma'', each joint's phase rate and its derivative), so a gait whose
+parameters slew (see :mod:`snake_gait.core.ramps`) publishes dq = d(q)/dt and
+ddq = d(dq)/dt; with fixed parameters it is the closed form of Eq. 1.
 """
 from __future__ import annotations
 
@@ -87,14 +93,30 @@ def serpenoid(t, params: SerpenoidParams, n_joints: int):
     return serpenoid_at_phase(phase, params.alpha, params.gamma, params.omega)
 
 
-def serpenoid_at_phase(phase, alpha, gamma, omega, alpha_rate=0.0, gamma_rate=0.0):
-    """(q, dq, ddq) from each joint's phase (rad) and the current shape.
+def serpenoid_at_phase(phase, alpha, gamma, omega, alpha_rate=0.0, gamma_rate=0.0, *,
+                       alpha_accel=0.0, gamma_accel=0.0, omega_rate=0.0):
+    """(q, dq, ddq) of q = 2*alpha*sin(phase) + gamma and its exact time derivatives.
 
-    alpha_rate, gamma_rate (rad/s) are the slew rates of alpha and gamma while a
-    parameter change is in progress; they add their first-order terms to dq.
+    phase: rad, each joint's phase, shape (..., n_joints). Every other argument
+    is a scalar or an array broadcastable to ``phase``:
+    alpha, gamma: rad, the shape now; alpha_rate, gamma_rate: rad/s, their time
+    derivatives; alpha_accel, gamma_accel: rad/s^2, their second derivatives;
+    omega: rad/s, d(phase)/dt of each joint; omega_rate: rad/s^2, d(omega)/dt.
+
+    While beta slews, joint i's phase is phase_1 + (i-1)*beta, so its omega is
+    omega + (i-1)*d(beta)/dt and its omega_rate d(omega)/dt + (i-1)*d2(beta)/dt2:
+    pass them per joint (see :class:`snake_gait.core.GaitGenerator`). With the
+    arguments the derivatives of each other, dq is exactly d(q)/dt and ddq
+    exactly d(dq)/dt:
+
+        dq  = 2*alpha'*sin + 2*alpha*omega*cos + gamma'
+        ddq = 2*alpha''*sin + 4*alpha'*omega*cos + 2*alpha*(omega'*cos - omega^2*sin) + gamma''
+
+    The defaults (all rates 0) give the fixed serpenoid of Eq. 1.
     """
     s, c = np.sin(phase), np.cos(phase)
     q = 2.0 * alpha * s + gamma
     dq = 2.0 * alpha * omega * c + 2.0 * alpha_rate * s + gamma_rate
-    ddq = -2.0 * alpha * omega * omega * s + 4.0 * alpha_rate * omega * c
+    ddq = (2.0 * alpha_accel * s + 4.0 * alpha_rate * omega * c
+           + 2.0 * alpha * (omega_rate * c - omega * omega * s) + gamma_accel)
     return q, dq, ddq

@@ -102,12 +102,22 @@ def test_circular_path_heading_rate_with_and_without_heading():
     com_xy = np.column_stack([radius * np.sin(yaw_rate * t), radius * (1 - np.cos(yaw_rate * t))])
     chord_speed = 2 * radius * math.sin(yaw_rate * PERIOD / 2) / PERIOD
     from_chords = energy_figures(t, dq, tau, period_s=PERIOD, com_t=t, com_xy=com_xy)
-    assert from_chords.speed == pytest.approx(chord_speed, rel=1e-6)  # boundaries interpolated
-    assert from_chords.speed == pytest.approx(radius * yaw_rate, rel=1e-2)
+    # Along the path: the per-period chords (boundaries interpolated) ~ R * yaw rate.
+    assert from_chords.arc_speed == pytest.approx(chord_speed, rel=1e-6)
+    assert from_chords.arc_speed == pytest.approx(radius * yaw_rate, rel=1e-2)
     assert from_chords.heading_rate == pytest.approx(yaw_rate, rel=1e-5)
+    assert from_chords.turning_radius == pytest.approx(radius, rel=1e-2)
+    # Where it got to: the net chord over the whole periods, shorter on a circle.
+    span = from_chords.duration_s
+    start = from_chords.window_start_s
+    net = 2 * radius * math.sin(yaw_rate * span / 2)
+    assert from_chords.speed == pytest.approx(net / span, rel=1e-6)
+    assert start == pytest.approx(2 * PERIOD)
     from_heading = energy_figures(t, dq, tau, period_s=PERIOD, com_t=t, com_xy=com_xy,
                                   com_heading=np.angle(np.exp(1j * yaw_rate * t)))  # wrapped
     assert from_heading.heading_rate == pytest.approx(yaw_rate, rel=1e-5)
+    assert from_heading.arc_speed == pytest.approx(chord_speed, rel=1e-6)
+    assert from_heading.speed == pytest.approx(net / span, rel=1e-6)
 
 
 def test_odometry_not_covering_the_window_gives_nan_speed():

@@ -76,10 +76,17 @@ def test_omega_change_keeps_phase_continuous():
     gen = make_generator(SerpenoidParams(0.5, 0.8, 0.0, 3.0), ramp_time=0.1, omega_rate=1e6)
     gen.enable(True)
     run(gen, 10.0)       # omega*t = 30 rad here; a jump would be obvious
-    phase = gen.phase
     gen.set_target(SerpenoidParams(0.5, 0.8, 0.0, 1.0))
+    for _ in range(100):             # the slew, smoothed, lasts 2*SLEW_SMOOTHING_S
+        phase, omega = gen.phase, gen.current.omega
+        gen.step(DT)
+        # The exact integral of a monotonic omega over the step (to rounding: the
+        # raw slew of 1e6 rad/s^2 cancels in sums of ~1e4).
+        assert omega * DT + 1e-9 >= gen.phase - phase >= gen.current.omega * DT - 1e-9
+    assert gen.current.omega == 1.0
+    phase = gen.phase
     gen.step(DT)
-    assert gen.phase - phase == pytest.approx(0.5 * (3.0 + 1.0) * DT)
+    assert gen.phase - phase == pytest.approx(1.0 * DT)
 
 
 def test_clamping_is_reported():

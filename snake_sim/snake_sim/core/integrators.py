@@ -1,17 +1,45 @@
 """Fixed-step integrator of the servo mode (real-time sim node, batched studies).
 
-``servo_step``: one step of the chain in absolute coordinates (see :mod:`.model`).
-Semi-implicit (symplectic) Euler: the new velocity from the dynamics at the old
-state, the new position from the new velocity; first order in dt. The servo
-torques are implicit (linear in the new joint speeds, solved together with the
-dynamics): the PD gains against a light link (~4e-4 kg*m^2) and the slope of the
-torque-speed envelope are stiff (eigenvalues down to ~ -5e3 1/s), so an explicit
-step at 1 kHz would be unstable or chatter. Friction and Coriolis terms are explicit
-(their rates, ~C_N and ~mu*g/v_reg, are far below 1/dt).
+``servo_step``: one step of the chain in absolute coordinates (see :mod:`.model`),
+second order in dt. Störmer–Verlet with an implicit-midpoint velocity update (a
+Crank–Nicolson / Adams–Bashforth split of the forces):
+
+    z_half = z_k + dt/2 zd_k
+    M(z_half) (zd_{k+1} - zd_k) = dt [Q_mid - bias(z_half, w) + J tau_mid]
+    z_{k+1} = z_half + dt/2 zd_{k+1}          (= z_k + dt/2 (zd_k + zd_{k+1}))
+
+Every position-dependent term is taken at z_half. Terms linear in the velocity
+are taken at the mean velocity ``(zd_k + zd_{k+1})/2``, implicitly: the viscous
+friction (a symmetric negative definite operator per link) and the PD servo,
+``tau_mid = kp (q_mid - phi_mid) + kd (dq_mid - dphi_mid)`` with
+``phi_mid = phi_k + dt/4 (dphi_k + dphi_{k+1})`` and ``(q_mid, dq_mid)`` the mean of the
+reference at the step's start and end (so the PD law is the trapezoid of its values at
+both ends), clamped to the torque-speed envelope at ``dphi_mid`` (an active-set pass
+picks the envelope piece, each piece affine in dphi_{k+1}). So the system matrix stays
+symmetric positive definite. The mean of the end references, not the reference at
+t_{k+1/2}: the stiff PD pins the *mean* of the end joint speeds to ``dq_mid``, so with
+the mid-time reference the sampled joint speeds would be off by dt^2/8 d^3 phi/dt^3 (the
+implicit midpoint's stiff defect), which biases the sampled input power through the
+large kd dq dphi term (|P_in - P_L|/P_in 2.3e-4 instead of 4e-5 at 2 ms). The quadratic
+centripetal (bias) term and Coulomb friction are explicit, at the extrapolated mid-step
+velocity ``w = 1.5 zd_k - 0.5 zd_{k-1}`` (AB2; the caller passes ``zd_prev`` =
+zd_{k-1}). Positions are the trapezoid integral of the velocities, so the COM position
+and the integral of the COM velocity agree to O(dt^2).
+
+Stiffness: the PD gains against a light link (~4e-4 kg*m^2) and the slope of the
+envelope have eigenvalues down to ~ -5e3 1/s. The implicit midpoint is A-stable but not
+L-stable: such a mode is multiplied by (1 + lambda dt/2)/(1 - lambda dt/2) per step,
+-0.43 at 1 kHz, -> -1 for lambda dt >> 1 (below ~200 Hz transients of the joint speeds
+ring at the step rate instead of being damped). The explicit terms are far from their
+limits: the centripetal rate ~omega, Coulomb ~mu g/v_reg (keep mu g/v_reg dt < ~0.5,
+AB2's real-axis limit is 1).
+
+The returned torque is the servo law at the end state (t_{k+1}): sampled torque and
+joint speed are simultaneous, so ``tau . dphi`` is the input power at the sample.
 
 ``servo_step`` works on any batch shape and is the reference; :class:`ServoStepWorkspace`
-takes the same step for one state with preallocated arrays and ~20 NumPy calls
-instead of ~120 (the single rollout and the sim node run it; tested equal to 1e-10).
+takes the same step for one state with preallocated arrays and ~25 NumPy calls
+instead of ~130 (the single rollout and the sim node run it; tested equal to 1e-10).
 """
 from __future__ import annotations
 
@@ -31,16 +59,52 @@ def _solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return np.linalg.solve(matrix, rhs[..., None])[..., 0]
 
 
+def _matvec(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    return np.einsum('...ij,...j->...i', matrix, vector)
+
+
 def _terms(model, friction, servo, z, zd):
     """(M_z with the rotor inertia, friction minus bias force, friction power) at (z, zd)."""
     cos, sin = np.cos(z[..., 2:]), np.sin(z[..., 2:])
     vel = chain.link_velocities(model, zd, cos, sin)
-    mass = chain.mass_matrix(model, cos, sin)
+    mass = _mass(model, servo, cos, sin)
     force, friction_power = chain.friction_force(model, friction, vel, cos, sin)
     force -= chain.bias_force(model, cos, sin, zd[..., 2:])
+    return mass, force, friction_power
+
+
+def _mass(model, servo, cos, sin):
+    """M_z(theta) plus the rotor inertia reflected at the joints."""
+    mass = chain.mass_matrix(model, cos, sin)
     if servo.rotor_inertia:
         mass[..., 2:, 2:] += servo.rotor_inertia * (model.joint_map @ model.joint_map.T)
-    return mass, force, friction_power
+    return mass
+
+
+def viscous_damping(model, friction, cos, sin):
+    """K (..., n+2, n+2), symmetric positive semi-definite: viscous friction is ``Q = -K zd``.
+
+    Per link, with the Jacobian J_i of its CM velocity and its axes t_i, n_i:
+    ``K = sum_i m J_i^T (C_T t_i t_i^T + C_N n_i n_i^T) J_i`` plus the friction torque
+    ``C_N m factor`` on the link's own rate. Viscous friction only.
+    """
+    n, nz = model.n_links, model.nq
+    batch = cos.shape[:-1]
+    # (J_i^T t_i)_k and (J_i^T n_i)_k, shape (..., n_links i, nz k).
+    along = np.zeros(batch + (n, nz))
+    across = np.zeros(batch + (n, nz))
+    along[..., 0], along[..., 1] = cos, sin
+    across[..., 0], across[..., 1] = -sin, cos
+    ci, si = cos[..., :, None], sin[..., :, None]
+    ck, sk = cos[..., None, :], sin[..., None, :]
+    along[..., 2:] = model.lever * (si * ck - ci * sk)            # lever_ik sin(theta_i - theta_k)
+    across[..., 2:] = model.lever * (ci * ck + si * sk)           # lever_ik cos(theta_i - theta_k)
+    m = model.link_mass
+    out = m * (friction.c_t * np.swapaxes(along, -1, -2) @ along
+               + friction.c_n * np.swapaxes(across, -1, -2) @ across)
+    spin = m * friction.c_n * friction.torque_factor(model.link_length)
+    out[..., 2:, 2:] += spin * np.eye(n)
+    return out
 
 
 def _servo_piece(pd_torque, upper, lower):
@@ -48,38 +112,46 @@ def _servo_piece(pd_torque, upper, lower):
     return (pd_torque > upper) * 1 - (pd_torque < lower)
 
 
-def _active_set_solve(servo, pd_a, pd_b, dphi, solve):
-    """The implicit servo torques and the new velocities: ``(zd_new, tau)``.
+def _mid_step_bounds(servo, dphi):
+    """The envelope at the mid-step speed (dphi + dphi_new)/2 as lines in dphi_new:
+    ``upper = u_a + u_b dphi_new``, ``lower = l_a + l_b dphi_new`` (the segments at dphi)."""
+    u0, u1, l0, l1 = servo.bound_lines(dphi)
+    return u0 + 0.5 * u1 * dphi, 0.5 * u1, l0 + 0.5 * l1 * dphi, 0.5 * l1
+
+
+def _active_set_solve(pd_a, pd_b, bounds, dphi, solve):
+    """The implicit mid-step servo torques and the new velocities: ``(zd_new, tau_mid)``.
 
     Every joint torque is made affine in the new joint speed, tau = a + b * dphi_new:
-    the PD law ``pd_a + pd_b * dphi_new`` (with q_new = q + dt * dphi_new), or the
-    envelope bound it is clamped to (its slope is a damping of ~tau_limit/velocity_limit,
-    as stiff as kd). Which one applies is found by an active-set pass: start from the
-    explicit torque, re-solve while the new speeds put a joint on another piece.
+    the PD law ``pd_a + pd_b * dphi_new``, or the envelope bound it is clamped to
+    (``bounds`` = (u_a, u_b, l_a, l_b), the lines of :func:`_mid_step_bounds`; their
+    slope is a damping of ~tau_limit/velocity_limit, as stiff as kd). Which one applies
+    is found by an active-set pass: start from the torque at dphi_new = dphi (the old
+    speed), re-solve while the new speeds put a joint on another piece.
     ``solve(a, b) -> (zd_new, dphi_new)`` solves the step's linear system.
     """
-    u0, u1, l0, l1 = servo.bound_lines(dphi)
-    piece = _servo_piece(pd_a + pd_b * dphi, u0 + u1 * dphi, l0 + l1 * dphi)
+    u_a, u_b, l_a, l_b = bounds
+    piece = _servo_piece(pd_a + pd_b * dphi, u_a + u_b * dphi, l_a + l_b * dphi)
     for _ in range(3):
         at_upper, at_lower = piece > 0, piece < 0
-        a = np.where(at_upper, u0, np.where(at_lower, l0, pd_a))
-        b = np.where(at_upper, u1, np.where(at_lower, l1, pd_b))
+        a = np.where(at_upper, u_a, np.where(at_lower, l_a, pd_a))
+        b = np.where(at_upper, u_b, np.where(at_lower, l_b, pd_b))
         zd_new, dphi_new = solve(a, b)
         tau = a + b * dphi_new
-        new_piece = _servo_piece(pd_a + pd_b * dphi_new, u0 + u1 * dphi_new, l0 + l1 * dphi_new)
+        new_piece = _servo_piece(pd_a + pd_b * dphi_new, u_a + u_b * dphi_new, l_a + l_b * dphi_new)
         if np.array_equal(new_piece, piece):
             break
         piece = new_piece
     return zd_new, tau
 
 
-def _new_velocities(solve, mass, momentum, joint_map, dt, a, b):
-    """Solve the step with servo torques tau = a + b * dphi_new: ``(zd_new, dphi_new)``.
+def _new_velocities(solve, matrix, momentum, joint_map, dt, a, b):
+    """Solve the step with mid-step servo torques tau = a + b * dphi_new: ``(zd_new, dphi_new)``.
 
-    ``(M_z - dt J diag(b) J^T) zd_new = M_z zd + dt (Q - bias) + dt J a`` (``momentum`` is
-    the first two terms of the right-hand side), J = ``joint_map``.
+    ``(A - dt J diag(b) J^T) zd_new = r + dt J a``, with ``A = M_z + dt/2 K`` (``matrix``)
+    and ``r = (M_z - dt/2 K) zd + dt (Q_explicit - bias)`` (``momentum``), J = ``joint_map``.
     """
-    matrix = mass.copy()
+    matrix = matrix.copy()
     matrix[..., 2:, 2:] -= dt * (joint_map * b[..., None, :]) @ joint_map.T
     rhs = momentum.copy()
     rhs[..., 2:] += dt * (a @ joint_map.T)
@@ -87,183 +159,263 @@ def _new_velocities(solve, mass, momentum, joint_map, dt, a, b):
     return zd_new, zd_new[..., 3:] - zd_new[..., 2:-1]
 
 
-def servo_step(model, friction, servo, z, zd, q_ref, dq_ref, dt):
-    """Advance ``(z, zd)`` by ``dt`` (s) with the servo tracking ``(q_ref, dq_ref)``.
+def _mid_step_pd(servo, phi, dphi, q_mid, dq_mid, dt):
+    """The PD law at mid-step, affine in dphi_new: ``(pd_a, pd_b)``; q_mid, dq_mid: the mean of
+    the start and end references."""
+    pd_a = servo.kp * (q_mid - phi - 0.25 * dt * dphi) + servo.kd * (dq_mid - 0.5 * dphi)
+    return pd_a, -(0.5 * servo.kd + 0.25 * dt * servo.kp)
 
-    Shapes: z, zd (..., n+2); q_ref, dq_ref (..., n-1) in rad, rad/s (the reference
-    at the end of the step). Returns ``(z_new, zd_new, tau)``: tau (N*m, (..., n-1))
-    is the servo torque applied during the step.
+
+def servo_step(model, friction, servo, z, zd, q_ref, dq_ref, dt, *, q_start, dq_start, zd_prev):
+    """Advance ``(z, zd)`` by ``dt`` (s) with the servo tracking the reference.
+
+    Shapes: z, zd, zd_prev (..., n+2); q_ref, dq_ref, q_start, dq_start (..., n-1) in rad,
+    rad/s: the reference at the end and at the start of the step (the previous step's
+    end reference). zd_prev: the velocity one step before (for the explicit terms'
+    extrapolation). On a first step without a history pass zd and the end reference.
+    Returns ``(z_new, zd_new, tau)``: tau (N*m, (..., n-1)) is the servo law at the end
+    state ``(z_new, zd_new)`` and ``(q_ref, dq_ref)``.
     """
-    theta, omega = z[..., 2:], zd[..., 2:]
-    mass, force, _ = _terms(model, friction, servo, z, zd)
-    phi, dphi = theta[..., 1:] - theta[..., :-1], omega[..., 1:] - omega[..., :-1]
+    half = 0.5 * dt
+    z_half = z + half * zd
+    w = 1.5 * zd - 0.5 * zd_prev                    # mid-step velocity, extrapolated (AB2)
+    cos, sin = np.cos(z_half[..., 2:]), np.sin(z_half[..., 2:])
+    mass = _mass(model, servo, cos, sin)
+    explicit = -chain.bias_force(model, cos, sin, w[..., 2:])
+    if friction.is_linear:
+        damping = half * viscous_damping(model, friction, cos, sin)
+        matrix, momentum = mass + damping, _matvec(mass - damping, zd) + dt * explicit
+    else:
+        force, _ = chain.friction_force(model, friction, chain.link_velocities(model, w, cos, sin), cos, sin)
+        matrix, momentum = mass, _matvec(mass, zd) + dt * (explicit + force)
     joint_map = model.joint_map
-    momentum = np.einsum('...ij,...j->...i', mass, zd) + dt * force
 
     def solve(a, b):
-        return _new_velocities(_solve, mass, momentum, joint_map, dt, a, b)
+        return _new_velocities(_solve, matrix, momentum, joint_map, dt, a, b)
 
-    pd_a, pd_b = servo.kp * (q_ref - phi) + servo.kd * dq_ref, -(servo.kd + dt * servo.kp)
-    zd_new, tau = _active_set_solve(servo, pd_a, pd_b, dphi, solve)
-    return z + dt * zd_new, zd_new, tau
+    phi, dphi = np.diff(z[..., 2:], axis=-1), np.diff(zd[..., 2:], axis=-1)
+    pd_a, pd_b = _mid_step_pd(servo, phi, dphi, 0.5 * (q_start + q_ref), 0.5 * (dq_start + dq_ref), dt)
+    zd_new, _ = _active_set_solve(pd_a, pd_b, _mid_step_bounds(servo, dphi), dphi, solve)
+    z_new = z_half + half * zd_new
+    tau = servo.torque(np.diff(z_new[..., 2:], axis=-1), np.diff(zd_new[..., 2:], axis=-1), q_ref, dq_ref)
+    return z_new, zd_new, tau
 
 
 class ServoStepWorkspace:
     """:func:`servo_step` for one state (z, zd of shape (n+2,)), with preallocated work arrays.
 
-    The same equations, arranged for ~20 NumPy calls instead of ~120 (each costs
+    The same equations, arranged for ~25 NumPy calls instead of ~130 (each costs
     ~0.5-1 us, which dominates at n = 9). Planar vectors of the links are complex
-    numbers ``x + iy``, ``e_k = exp(i theta_k)``. ``B zd = sqrt(m) V`` with the links'
-    world CM velocities ``V_i = dx + i dy + sum_k lever_ik i omega_k e_k``.
-    Then ``M_z = B^T B + I_cm`` (theta block), and the right-hand side
-    ``M_z zd + dt (Q - bias)`` is ``B^T P`` plus the rotation rows, with per link
-    ``P = sqrt(m) (V + dt F/m + dt sum_k lever_ik omega_k^2 e_k)`` (the last term is the
-    bias force); both come from one product ``[B^T; P^T] [B^T; P^T]^T``. Viscous friction
-    in world axes is ``F = m (a V + b e^2 conj(V))`` (``a = -(C_T + C_N)/2``,
-    ``b = -(C_T - C_N)/2``, the corrected Eq. 11); other kinds go through
-    :meth:`FrictionModel.link_forces`. Everything linear in ``s = [z, zd, q_ref, dq_ref, 1]``
-    is one constant matrix product: the exponents of ``e_k`` and ``dt b e_k^2``, the
-    rotation rows (rotation momentum, viscous friction torque, PD impulse), the PD torque
-    and the envelope test. While every joint keeps a margin inside its envelope (before
-    and after the step) the PD law holds and its stiffness is a constant matrix;
-    otherwise the reference active-set pass runs. The system matrix is symmetric
-    positive definite: Cholesky (LAPACK ``dposv``).
+    numbers ``x + iy``, ``e_k = exp(i theta_k)`` at z_half. ``B zd = sqrt(m) V`` with the
+    links' world CM velocities ``V_i = dx + i dy + sum_k lever_ik i omega_k e_k``. Per
+    link, viscous friction is ``F/m = -D V`` with ``D v = c v + d e^2 conj(v)``
+    (``c = (C_T + C_N)/2``, ``d = (C_T - C_N)/2``, the corrected Eq. 11), and the step's
+    ``S = 1 + dt/2 D`` is diagonal in the link's axes (``1 + dt/2 C_T``, ``1 + dt/2 C_N``),
+    so ``S^(1/2)``, ``S^(-1/2)`` are of the same form ``a v + b e^2 conj(v)``. The
+    system matrix (without the constant rotation, rotor and PD parts) is
+    ``Bs^T Bs`` with ``Bs = S^(1/2) B``, and the right-hand side ``B^T X`` (``X = (1 -
+    dt/2 D) V + dt sum_k lever_ik w_k^2 e_k``, the last term the bias force at the
+    extrapolated rates w) is ``Bs^T P`` with ``P = S^(-1/2) X``; both come from one
+    product ``[Bs^T; P^T] [Bs^T; P^T]^T``. Each entry of ``Bs^T``, of the map from zd to
+    P and of the map from w^2 to P is ``c1 f_r + c2 conj(f_r) e_i^2`` with constants
+    c1, c2 and ``f_r`` 1 or ``e_k`` (row r). Coulomb friction (``S = 1``) goes through
+    :meth:`FrictionModel.link_forces` at the extrapolated velocity. Everything linear in
+    ``s = [z, zd, zd_prev, q_ref, dq_ref, q_start, dq_start, 1]`` is one constant matrix
+    product: the exponents of ``f_r``, ``conj(f_r)`` and ``e_i^2``, ``[zd, w]``, the
+    rotation rows (rotation momentum, viscous friction torque, PD impulse), the PD
+    torques and the envelope test. While every joint keeps a margin inside its envelope
+    (the mid-step torque at the old and the mid-step speed, the end torque at the new
+    speed) the PD law holds and its stiffness is a constant matrix; otherwise the
+    reference active-set pass runs. The system matrix is symmetric positive definite:
+    Cholesky (LAPACK ``dposv``).
     """
 
     def __init__(self, model, friction, servo, dt: float):
         self.model, self.friction, self.servo, self.dt = model, friction, servo, float(dt)
         n, nz, nj = model.n_links, model.nq, model.n_joints
-        self._n_joints = nj
+        self._n_joints, self._half = nj, 0.5 * self.dt
         self._root_m = root_m = float(np.sqrt(model.link_mass))
-        # [B^T; P^T] (n+3, 2n) real; its complex view has one column per link.
-        self._products = np.zeros((nz + 1, 2 * n))
-        products_c = self._products.view(complex)
-        products_c[0], products_c[1] = root_m, 1j * root_m
-        self._velocity_map, self._velocity_map_theta = self._products[:nz], products_c[2:nz]
-        self._spin = 1j * root_m * model.lever.T                       # row k of B^T over e_k
-        self._centripetal = self.dt * root_m * model.lever
         self._viscous = friction.is_linear
-        keep, self._mirror = 1.0, 0.0               # V + dt F/m = keep V + mirror e^2 conj(V)
+        axes = np.ones(2)                                              # S along t, n
         if self._viscous:
-            keep = 1.0 - self.dt * (friction.c_t + friction.c_n) / 2.0
-            self._mirror = -self.dt * (friction.c_t - friction.c_n) / 2.0
-        self._impulse_weights = np.array([keep, 1.0, 1.0])           # P = weights @ [V; friction; bias]
-        self._pd_b = -(servo.kd + self.dt * servo.kp)
+            axes = 1.0 + self._half * np.array([friction.c_t, friction.c_n])
+        root = np.sqrt(axes)
+        impulse = (2.0 - axes) / root                                  # S^(-1/2) (1 - dt/2 D)
+
+        def pair(values):                                              # (a, b) of a v + b e^2 conj(v)
+            return (values[0] + values[1]) / 2.0, (values[0] - values[1]) / 2.0
+        # c1, c2 of [Bs^T; P slot; map zd -> P; map w^2 -> P], rows x, y, theta_1.., pad.
+        self._c1 = np.zeros((3, nz + 1, n), dtype=complex)
+        self._c2 = np.zeros((3, nz + 1, n), dtype=complex)
+        for block, (a, b) in enumerate((pair(root), pair(impulse))):
+            self._c1[block, 0], self._c2[block, 0] = root_m * a, root_m * b
+            self._c1[block, 1], self._c2[block, 1] = 1j * root_m * a, -1j * root_m * b
+            self._c1[block, 2:nz] = 1j * root_m * a * model.lever.T
+            self._c2[block, 2:nz] = -1j * root_m * b * model.lever.T
+        a, b = pair(1.0 / root)
+        self._c1[2, 2:nz] = self.dt * root_m * a * model.lever.T
+        self._c2[2, 2:nz] = self.dt * root_m * b * model.lever.T
+        self._pd_b = -(0.5 * servo.kd + 0.25 * self.dt * servo.kp)
         joint_stiffness = model.joint_map @ model.joint_map.T
-        self._mass_rest = np.zeros((nz, nz))                           # M_z - B^T B
-        self._mass_rest[2:, 2:] = np.eye(n) * model.link_inertia + servo.rotor_inertia * joint_stiffness
-        self._pd_matrix_rest = self._mass_rest.copy()                  # ... - dt J diag(pd_b) J^T
+        spin = model.link_inertia
+        if self._viscous:
+            spin += self._half * model.link_mass * friction.c_n * friction.torque_factor(model.link_length)
+        self._matrix_rest = np.zeros((nz, nz))                         # A - Bs^T Bs
+        self._matrix_rest[2:, 2:] = np.eye(n) * spin + servo.rotor_inertia * joint_stiffness
+        self._pd_matrix_rest = self._matrix_rest.copy()                # ... - dt J diag(pd_b) J^T
         self._pd_matrix_rest[2:, 2:] -= self.dt * self._pd_b * joint_stiffness
         self._torque_impulse = np.zeros((nz, nj))                      # dt [0; 0; J]
         self._torque_impulse[2:] = self.dt * model.joint_map
-        self._linear, self._post = self._linear_maps()
+        self._linear, self._post, sizes = self._linear_maps()
         self._torque_room = servo.torque_limit * (1.0 - _ENVELOPE_MARGIN)
         # Work arrays, and views into them that stay valid.
         self._state = np.empty(self._linear.shape[1])
         self._state[-1] = 1.0
         rows = self._linear.shape[0]
-        self._linear_out = np.empty(rows + 2 * nj)                     # then the post-step torques
+        self._linear_out = np.empty(rows + 6 * nj)                     # then the post-step torques
         self._linear_rows, self._post_rows = self._linear_out[:rows], self._linear_out[rows:]
-        exponents = 2 if self._mirror else 1
-        self._exponent = self._linear_out[:2 * n * exponents].view(complex)
-        self._exp = np.empty(n * exponents, dtype=complex)
-        self._e, self._mirror_e2 = self._exp[:n], self._exp[n:]
-        self._e_column, self._e_xy = self._e.reshape(n, 1), self._e.view(float).reshape(n, 2)
-        start = 2 * n * exponents
-        self._rotation = self._linear_out[start:start + nz]
-        self._pd_pair = self._linear_out[start + nz:start + nz + 2 * nj]
-        self._checks = self._linear_out[start + nz + 2 * nj:]          # explicit test, post-step torques
-        self._parts = np.zeros((3, 2 * n))                             # [V; dt F/m; dt bias] * sqrt(m)
-        parts_c = self._parts.view(complex)
-        self._velocity_c, self._friction_c = parts_c[0], parts_c[1]
-        self._bias_xy = self._parts[2].reshape(n, 2)
+        parts = np.split(self._linear_out, np.cumsum(sizes))
+        self._exponent = parts[0].view(complex)
+        self._u, self._rotation, self._post_const = parts[1], parts[2], parts[3]
+        self._w = self._u[nz + 1:]                                     # w, squared in place
+        self._checks = self._linear_out[rows - 3 * nj:]                # explicit test, post-step torques
+        self._exp = np.empty(2 * (nz + 1) + n, dtype=complex)
+        self._f_column = self._exp[:nz + 1].reshape(nz + 1, 1)
+        self._conj_f_column = self._exp[nz + 1:2 * nz + 2].reshape(nz + 1, 1)
+        self._e, self._e2 = self._exp[2:nz], self._exp[2 * nz + 2:]
+        self._conj_f_e2 = np.empty((nz + 1, n), dtype=complex)
+        self._term2 = np.empty((3, nz + 1, n), dtype=complex)
+        self._blocks = np.zeros((3, nz + 1, n), dtype=complex)
+        blocks = self._blocks.view(float)                              # (3, nz + 1, 2n)
+        self._products = blocks[0]                                     # [Bs^T; P^T]
+        self._velocity_map = blocks[0, :nz]
+        self._p_map = blocks[1:].reshape(2 * (nz + 1), 2 * n)          # [zd, w^2] -> P
+        assert np.shares_memory(self._p_map, self._blocks)
+        self._friction = np.zeros(2 * n)                                # Coulomb: sqrt(m) dt F/m
+        self._friction_c = self._friction.view(complex)
         self._gram = np.empty((nz + 1, nz + 1))
         self._mass, self._momentum = self._gram[:nz, :nz], self._gram[:nz, nz]
 
     def _linear_maps(self):
-        """(rows of the linear part in s = [z, zd, q_ref, dq_ref, 1], post-step torque rows in zd_new)."""
+        """(rows of the linear part in s, post-step torque rows in zd_new, sizes of the row groups).
+
+        Row groups: exponents (interleaved re, im) of f_r, conj(f_r), e_i^2; ``[zd, 0, w, 0]``;
+        the rotation rows; the post-step torques' parts in s; the explicit envelope test.
+        """
         model, servo, dt = self.model, self.servo, self.dt
         n, nz, nj = model.n_links, model.nq, model.n_joints
-        joint_map, width = model.joint_map, 2 * nz + 2 * nj + 1
-        theta, zd_cols = slice(2, nz), slice(nz + 2, 2 * nz)
-        e_exponent = np.zeros((n, 2, width))                           # [0, theta_k]
-        e_exponent[:, 1, theta] = np.eye(n)
-        exponents = [e_exponent.reshape(2 * n, width)]
-        if self._mirror:                                               # [log|mirror|, 2 theta_k (+ pi)]
-            mirror_exponent = 2.0 * e_exponent
-            mirror_exponent[:, 0, -1] = np.log(abs(self._mirror))
-            mirror_exponent[:, 1, -1] = 0.0 if self._mirror > 0 else np.pi
-            exponents.append(mirror_exponent.reshape(2 * n, width))
-        pd = np.zeros((nj, width))                                     # pd_a = kp (q_ref - phi) + kd dq_ref
-        pd[:, theta] = -servo.kp * joint_map.T
-        pd[:, 2 * nz:2 * nz + nj] = servo.kp * np.eye(nj)
-        pd[:, 2 * nz + nj:2 * nz + 2 * nj] = servo.kd * np.eye(nj)
+        joint_map = model.joint_map
+        z_cols, zd_cols, prev_cols = np.arange(nz), nz + np.arange(nz), 2 * nz + np.arange(nz)
+        q_ref, dq_ref, q_start, dq_start = (3 * nz + k * nj + np.arange(nj) for k in range(4))
+        width = 3 * nz + 4 * nj + 1
+        half_theta = np.zeros((n, width))                              # theta + dt/2 omega
+        half_theta[:, z_cols[2:]] = np.eye(n)
+        half_theta[:, zd_cols[2:]] = self._half * np.eye(n)
+        row_exponent = np.zeros((nz + 1, width))
+        row_exponent[2:nz] = half_theta
+        imag = np.concatenate([row_exponent, -row_exponent, 2.0 * half_theta])
+        exponents = np.zeros((2 * len(imag), width))
+        exponents[1::2] = imag
+        velocities = np.zeros((2 * nz + 2, width))                     # [zd, 0, w, 0]
+        velocities[:nz, zd_cols] = np.eye(nz)
+        velocities[nz + 1:2 * nz + 1, zd_cols] = 1.5 * np.eye(nz)
+        velocities[nz + 1:2 * nz + 1, prev_cols] = -0.5 * np.eye(nz)
+        phi = np.zeros((nj, width))
+        phi[:, z_cols[2:]] = joint_map.T
         speed = np.zeros((nj, width))                                  # dphi
-        speed[:, zd_cols] = joint_map.T
-        spin_momentum = model.link_inertia
+        speed[:, zd_cols[2:]] = joint_map.T
+        eye = np.eye(nj)
+        pd = -servo.kp * (phi + 0.25 * dt * speed) - 0.5 * servo.kd * speed   # pd_a, mid-step
+        for columns, gain in ((q_ref, servo.kp), (q_start, servo.kp), (dq_ref, servo.kd),
+                              (dq_start, servo.kd)):
+            pd[:, columns] += 0.5 * gain * eye
+        end = -servo.kp * (phi + 0.5 * dt * speed)                     # pe_a, end of step
+        end[:, q_ref] += servo.kp * eye
+        end[:, dq_ref] += servo.kd * eye
+        spin = model.link_inertia
         if self._viscous:
-            spin_momentum -= dt * model.link_mass * self.friction.c_n * self.friction.torque_factor(
+            spin -= self._half * model.link_mass * self.friction.c_n * self.friction.torque_factor(
                 model.link_length)
         rotation = self._torque_impulse @ pd
-        rotation[2:, zd_cols] += spin_momentum * np.eye(n) + servo.rotor_inertia * joint_map @ joint_map.T
-        # The envelope test: all of |tau|, |tau + slope dphi|, |slope dphi| below the torque
-        # limit (with the margin) puts every joint inside lower(dphi) <= tau <= upper(dphi),
-        # for the explicit torque and (rows of ``post``) the torque after the step.
+        rotation[2:, zd_cols[2:]] += spin * np.eye(n) + servo.rotor_inertia * joint_map @ joint_map.T
+        # The envelope test: all of |tau|, |tau + slope dq|, |slope dq| below the torque
+        # limit (with the margin) puts every joint inside lower(dq) <= tau <= upper(dq).
+        # Tested: the mid-step torque at dq = dphi (explicit, the active-set pass's start)
+        # and at the mid-step speed after the step; the end torque at the new speed.
         slope = servo.torque_limit / servo.velocity_limit
         explicit = pd + self._pd_b * speed
-        linear = np.concatenate(exponents + [rotation, pd, pd, explicit, explicit + slope * speed,
-                                             slope * speed])
-        post = np.concatenate([self._pd_b * speed[:, nz:2 * nz], (self._pd_b + slope) * speed[:, nz:2 * nz]])
-        return linear, post
+        post_const = [pd, pd + 0.5 * slope * speed, 0.5 * slope * speed, end, end, 0.0 * speed]
+        groups = [exponents, velocities, rotation, np.concatenate(post_const),
+                  np.concatenate([explicit, explicit + slope * speed, slope * speed])]
+        new_speed = joint_map.T @ np.eye(nz)[2:]                       # dphi_new from zd_new
+        pe_b = -(servo.kd + 0.5 * dt * servo.kp)
+        post = np.concatenate([self._pd_b * new_speed, (self._pd_b + 0.5 * slope) * new_speed,
+                               0.5 * slope * new_speed, pe_b * new_speed, (pe_b + slope) * new_speed,
+                               slope * new_speed])
+        return np.concatenate(groups), post, [len(group) for group in groups[:-1]]
 
-    def step(self, z: np.ndarray, zd: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarray):
+    def step(self, z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev):
         """:func:`servo_step` for one state; returns new arrays ``(z_new, zd_new, tau)``."""
-        dt, omega, products = self.dt, zd[2:], self._products
-        np.concatenate((z, zd, q_ref, dq_ref, _ONE), out=self._state)
+        np.concatenate((z, zd, zd_prev, q_ref, dq_ref, q_start, dq_start, _ONE), out=self._state)
         np.matmul(self._linear, self._state, out=self._linear_rows)
         np.exp(self._exponent, out=self._exp)
-        np.multiply(self._spin, self._e_column, out=self._velocity_map_theta)
-        np.matmul(zd, self._velocity_map, out=self._parts[0])          # sqrt(m) V, interleaved x, y
-        np.matmul(self._centripetal, (omega * omega)[:, None] * self._e_xy, out=self._bias_xy)
+        np.multiply(self._c1, self._f_column, out=self._blocks)
         friction_torque = None
+        if self._viscous:
+            np.multiply(self._conj_f_column, self._e2, out=self._conj_f_e2)
+            np.multiply(self._c2, self._conj_f_e2, out=self._term2)
+            self._blocks += self._term2
+        else:
+            friction_torque = self._coulomb_impulse()
+        np.square(self._w, out=self._w)
+        products = self._products
+        np.matmul(self._u, self._p_map, out=products[-1])
         if not self._viscous:
-            friction_torque = self._coulomb_impulse(omega)
-        elif self._mirror:
-            np.multiply(self._mirror_e2, np.conj(self._velocity_c), out=self._friction_c)
-        np.matmul(self._impulse_weights, self._parts, out=products[-1])
+            products[-1] += self._friction
         np.matmul(products, products.T, out=self._gram)
         # Both arrays are fresh and may be overwritten; the transpose of the symmetric matrix
         # is in Fortran order, which saves LAPACK a copy.
         _, zd_new, info = lapack.dposv((self._mass + self._pd_matrix_rest).T,
                                        self._right_hand_side(friction_torque), overwrite_a=1, overwrite_b=1)
+        nj = self._n_joints
         if info == 0:
             post = np.matmul(self._post, zd_new, out=self._post_rows)
-            post += self._pd_pair
+            post += self._post_const
             if np.abs(self._checks).max() < self._torque_room:
-                return z + dt * zd_new, zd_new, post[:self._n_joints].copy()
+                z_new = zd + zd_new
+                z_new *= self._half
+                z_new += z
+                return z_new, zd_new, post[3 * nj:4 * nj].copy()
         # Some joint is at or near its envelope: the reference active-set pass.
-        pd_a = self._pd_pair[:self._n_joints].copy()
-        mass = self._mass + self._mass_rest
+        pd_a = self._post_const[:nj].copy()
+        matrix = self._mass + self._matrix_rest
         momentum = self._right_hand_side(friction_torque) - self._torque_impulse @ pd_a
+        omega = zd[2:]
+        dphi = omega[1:] - omega[:-1]
 
         def solve(a, b):
-            return _new_velocities(_cholesky_solve, mass, momentum, self.model.joint_map, dt, a, b)
-        zd_new, tau = _active_set_solve(self.servo, pd_a, self._pd_b, omega[1:] - omega[:-1], solve)
-        return z + dt * zd_new, zd_new, tau
+            return _new_velocities(_cholesky_solve, matrix, momentum, self.model.joint_map, self.dt, a, b)
+        zd_new, _ = _active_set_solve(pd_a, self._pd_b, _mid_step_bounds(self.servo, dphi), dphi, solve)
+        z_new = z + self._half * (zd + zd_new)
+        tau = self.servo.torque(np.diff(z_new[2:]), np.diff(zd_new[2:]), q_ref, dq_ref)
+        return z_new, zd_new, tau
 
     def _right_hand_side(self, friction_torque):
-        """A new array: ``M_z zd + dt (Q - bias)`` plus the PD impulse of ``pd_a``."""
+        """A new array: ``(M_z - dt/2 K) zd - dt bias`` (+ Coulomb) plus the PD impulse of ``pd_a``."""
         rhs = self._momentum + self._rotation
         if friction_torque is not None:
             rhs[2:] += friction_torque
         return rhs
 
-    def _coulomb_impulse(self, omega):
-        """Fill sqrt(m) dt F/m into the impulse parts; return dt tau_cm (N*m*s) of every link."""
+    def _coulomb_impulse(self):
+        """Fill sqrt(m) dt F/m at the extrapolated velocity w; return dt tau_cm (N*m*s) of every link."""
+        nz = self.model.nq
+        w = self._w[:nz]
         e = self._e
-        link_velocity = self._velocity_c * np.conj(e) / self._root_m  # v_t + i v_n, link frames
+        velocity = (w @ self._velocity_map).view(complex)              # sqrt(m) V at w
+        link_velocity = velocity * np.conj(e) / self._root_m           # v_t + i v_n, link frames
         f_t, f_n, tau, _ = self.friction.link_forces(self.model, link_velocity.real, link_velocity.imag,
-                                                     omega)
+                                                     w[2:])
         np.multiply((f_t + 1j * f_n) * e, self.dt / self._root_m, out=self._friction_c)
         return self.dt * tau
 

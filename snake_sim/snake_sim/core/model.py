@@ -23,19 +23,22 @@ import math
 
 import numpy as np
 
+from snake_description.description import STANDARD_GRAVITY
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class SnakeModel:
     """A uniform planar chain of ``n_links`` links.
 
     link_length: m, joint to joint; link_mass: kg; link_inertia: kg*m^2 about the
-    link's CM (z axis); gravity: m/s^2, only for the Coulomb friction's normal load.
+    link's CM (z axis); gravity: m/s^2, the Coulomb friction's normal load and the
+    cost of transport (the description's, standard gravity by default).
     """
     n_links: int
     link_length: float
     link_mass: float
     link_inertia: float
-    gravity: float = 9.81
+    gravity: float = STANDARD_GRAVITY
 
     def __post_init__(self):
         if isinstance(self.n_links, bool) or not isinstance(self.n_links, int) or self.n_links < 2:
@@ -66,7 +69,7 @@ class SnakeModel:
         """The model of a :class:`snake_description.description.SnakeDescription`."""
         link = description.link
         return cls(n_links=description.n_links, link_length=link.length,
-                   link_mass=link.mass, link_inertia=link.inertia_zz)
+                   link_mass=link.mass, link_inertia=link.inertia_zz, gravity=description.gravity)
 
     @property
     def n_joints(self) -> int:

@@ -125,7 +125,8 @@ class _Rollouts:
         # last step is a sample (the averaging windows lie within the steps above).
         self.every = sample_every
         self.n_steps = -(-self.n_steps // sample_every) * sample_every
-        self.averages = WindowAverages(self.start, self.end, self.n_steps // self.every, dt * self.every)
+        self.averages = WindowAverages(self.start, self.end, self.n_steps // self.every, dt * self.every,
+                                       self.periods)
         self.chunk_steps = max(1, chunk_steps // self.every) * self.every
         self.recorder = _Recorder() if record else None
         self.rotor = servo.rotor_inertia if servo is not None else 0.0
@@ -199,26 +200,30 @@ def _initial_servo_state(run: _Rollouts):
 
 
 def _servo_fixed(run: _Rollouts):
-    """Semi-implicit Euler with implicit PD (:func:`integrators.servo_step`); one rollout takes
-    the same step through :class:`integrators.ServoStepWorkspace` (no batch axis)."""
+    """Störmer–Verlet with implicit-midpoint velocity terms (:func:`integrators.servo_step`), the
+    serpenoid reference at each step's start and end; one rollout takes the same step through
+    :class:`integrators.ServoStepWorkspace` (no batch axis)."""
     model, friction, servo, dt = run.model, run.friction, run.servo, run.dt
     z, zd = _initial_servo_state(run)
     single = z.shape[0] == 1
     if single:
         advance, z, zd = ServoStepWorkspace(model, friction, servo, dt).step, z[0], zd[0]
     else:
-        def advance(z, zd, q_ref, dq_ref):
-            return servo_step(model, friction, servo, z, zd, q_ref, dq_ref, dt)
-    tau = None
+        def advance(z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev):
+            return servo_step(model, friction, servo, z, zd, q_ref, dq_ref, dt, q_start=q_start,
+                              dq_start=dq_start, zd_prev=zd_prev)
+    tau = zd_prev = None
     for k0, k1 in run.chunks():
         t, (q_ref, dq_ref, _) = run.reference(k0, k1, 1)
         if tau is None:
+            # At rest at t = 0: the servo law there, and no earlier velocity to extrapolate from.
             tau = servo.torque(np.diff(z[..., 2:], axis=-1), np.zeros_like(q_ref[0]), q_ref[0], dq_ref[0])
-            tau = tau[0] if single else tau
+            tau, zd_prev = (tau[0] if single else tau), zd
         zs, zds, taus = [z], [zd], [tau]
         q_steps, dq_steps = (q_ref[:, 0], dq_ref[:, 0]) if single else (q_ref, dq_ref)
         for i in range(1, k1 - k0 + 1):
-            z, zd, tau = advance(z, zd, q_steps[i], dq_steps[i])
+            z, zd_new, tau = advance(z, zd, q_steps[i], dq_steps[i], q_steps[i - 1], dq_steps[i - 1], zd_prev)
+            zd_prev, zd = zd, zd_new
             zs.append(z)
             zds.append(zd)
             taus.append(tau)
@@ -294,7 +299,8 @@ def simulate(model: SnakeModel, friction: FrictionModel, params: SerpenoidParams
 
     mode: 'kinematic' (joints follow the serpenoid exactly, torques by inverse
     dynamics) or 'servo' (needs ``servo``; PD servos track the serpenoid).
-    integrator: 'fixed' (RK4 for kinematic, semi-implicit Euler for servo, step dt)
+    integrator: 'fixed' (RK4 for kinematic, Störmer–Verlet with implicit-midpoint velocity
+    terms for servo, second order; step dt)
     or 'adaptive' (scipy solve_ivp, DOP853 for kinematic, LSODA for the stiff servo
     mode, rtol default 1e-10 / 1e-9, sampled every dt).
     duration: s; averages skip ``skip_periods`` gait periods (>= 2). record: keep the

@@ -1,9 +1,12 @@
 """Fixed-step servo-mode simulation of one snake, for the ROS sim node.
 
 The node owns time: it calls :meth:`SnakeStepper.step` once per ``dt`` with the
-joint reference it received (or :meth:`SnakeStepper.step_many` with a block of
-references for several steps), and reads :attr:`SnakeStepper.state` when it
-publishes. ROS-free, SI units throughout.
+joint reference for the end of the step (or :meth:`SnakeStepper.step_many` with a
+block of references for several steps), and reads :attr:`SnakeStepper.state` when it
+publishes. The integrator (:mod:`.integrators`, second order) takes the servo law as
+the trapezoid over the step: the step starts from the previous step's reference (on
+the first step after :meth:`SnakeStepper.reset`, from the step's own). ROS-free, SI
+units throughout.
 """
 from __future__ import annotations
 
@@ -31,9 +34,11 @@ class SnakeState:
 
     t: s since reset.
     joint_positions, joint_velocities: rad, rad/s, shape (n_joints,), joint_1 (tail) first.
-    joint_efforts: N*m, the servo torque applied during the last step (0 after reset).
+    joint_efforts: N*m, the servo torque at t: the servo law at the current joint state
+        and the last step's end reference (0 after reset).
     base_pose: [x, y, heading] of link 1's frame = the URDF ``base_link``: the tail
         tip (m) and link 1's heading (rad, unwrapped, CCW from world x).
+    base_velocity: [vx, vy, yaw rate] of that frame: world-frame m/s of the tail tip, rad/s.
     com_position, com_velocity: m, m/s, shape (2,), centre of mass of the whole body.
     heading: rad, mean body heading = mean of the n link headings (unwrapped).
     heading_rate: rad/s, its time derivative (mean link angular velocity).
@@ -47,6 +52,7 @@ class SnakeState:
     joint_velocities: np.ndarray
     joint_efforts: np.ndarray
     base_pose: np.ndarray
+    base_velocity: np.ndarray
     com_position: np.ndarray
     com_velocity: np.ndarray
     heading: float
@@ -81,22 +87,29 @@ class SnakeStepper:
     def n_joints(self) -> int:
         return self.model.n_joints
 
-    def reset(self, joint_positions=None, base_pose=(0.0, 0.0, 0.0)) -> None:
+    def reset(self, joint_positions=None, base_pose=(0.0, 0.0, 0.0), *, reference=None) -> None:
         """Put the snake at rest: joints at ``joint_positions`` (rad, default straight),
-        link 1's frame (the tail tip) at ``base_pose`` = (x m, y m, heading rad)."""
+        link 1's frame (the tail tip) at ``base_pose`` = (x m, y m, heading rad).
+        reference: ``(q_ref, dq_ref)`` (rad, rad/s) in effect now, where the first step's
+        reference starts (default: that step's own reference)."""
         q = np.zeros(self.model.nq)
         q[:3] = self._vector(base_pose, 3, 'base_pose')
         if joint_positions is not None:
             q[3:] = self._vector(joint_positions, self.n_joints, 'joint_positions')
+        if reference is not None:
+            reference = (self._vector(reference[0], self.n_joints, 'reference q_ref'),
+                         self._vector(reference[1], self.n_joints, 'reference dq_ref'))
         self._z = absolute_from_generalized(q)
-        self._zd = np.zeros(self.model.nv)
+        self._zd = self._zd_prev = np.zeros(self.model.nv)
         self._tau = np.zeros(self.n_joints)
+        self._last_reference = reference     # (q_ref, dq_ref) of the last step
         self._t = 0.0
         self._hold_pose = None
         self._state = None
 
     def step(self, q_ref, dq_ref) -> None:
-        """Advance one ``dt`` with the servos tracking ``q_ref`` (rad), ``dq_ref`` (rad/s)."""
+        """Advance one ``dt`` with the servos tracking ``q_ref`` (rad), ``dq_ref`` (rad/s), the
+        reference at the end of the step (see the module docstring for its start)."""
         q_ref = self._reference(q_ref, (self.n_joints,), 'q_ref')
         dq_ref = self._reference(dq_ref, (self.n_joints,), 'dq_ref')
         self._hold_pose = None
@@ -104,7 +117,7 @@ class SnakeStepper:
 
     def step_many(self, q_refs, dq_refs) -> None:
         """Advance ``len(q_refs)`` steps of ``dt``, step k tracking ``q_refs[k]`` (rad),
-        ``dq_refs[k]`` (rad/s), both of shape (k, n_joints): the same as calling
+        ``dq_refs[k]`` (rad/s) at its end, both of shape (k, n_joints): the same as calling
         :meth:`step` row by row, with the input checked once."""
         q_refs = np.asarray(q_refs, dtype=float)
         shape = (q_refs.shape[0] if q_refs.ndim == 2 else -1, self.n_joints)
@@ -121,10 +134,12 @@ class SnakeStepper:
         self._advance(self._hold_pose, np.zeros(self.n_joints))
 
     def _advance(self, q_ref, dq_ref) -> None:
-        z, zd, tau = self._workspace.step(self._z, self._zd, q_ref, dq_ref)
+        q_start, dq_start = (q_ref, dq_ref) if self._last_reference is None else self._last_reference
+        z, zd, tau = self._workspace.step(self._z, self._zd, q_ref, dq_ref, q_start, dq_start, self._zd_prev)
         if not math.isfinite(zd @ zd):           # NaN or inf anywhere (cheaper than isfinite().all())
             raise FloatingPointError(f'simulation diverged at t = {self._t:.4f} s')
-        self._z, self._zd, self._tau = z, zd, tau
+        self._zd_prev, self._z, self._zd, self._tau = self._zd, z, zd, tau
+        self._last_reference = (q_ref.copy(), dq_ref.copy())    # the caller may reuse its arrays
         self._t += self.dt
         self._state = None
 
@@ -145,7 +160,7 @@ class SnakeStepper:
         kinetic = chain.kinetic_energy(model, vel) + 0.5 * self.servo.rotor_inertia * dphi @ dphi
         return SnakeState(
             t=self._t, joint_positions=_frozen(np.diff(theta)), joint_velocities=_frozen(dphi),
-            joint_efforts=_frozen(self._tau), base_pose=_frozen(z[:3]),
+            joint_efforts=_frozen(self._tau), base_pose=_frozen(z[:3]), base_velocity=_frozen(zd[:3]),
             com_position=_frozen([rx.mean(), ry.mean()]),
             com_velocity=_frozen([vel.vx.mean(), vel.vy.mean()]),
             heading=float(theta.mean()), heading_rate=float(zd[2:].mean()),

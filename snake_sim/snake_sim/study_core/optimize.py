@@ -265,7 +265,8 @@ def _difference(centre, up, down, x, x_up, x_down) -> float:
 def _objective(figures: dict, objective: str, case: RolloutCase, speed: float) -> float:
     if objective == 'power':
         return figures['power_in']
-    return figures['power_in'] / (case.total_mass * 9.80665 * speed)
+    # The rollout's cost of transport (its own g and speed), rescaled to the target speed.
+    return figures['cost_of_transport'] * abs(figures['speed']) / speed
 
 
 @dataclasses.dataclass(frozen=True)

@@ -156,12 +156,14 @@ def gait_map_entries(pmap: ParallelMap, evaluate_factory, base: RolloutCase, rat
     calibration = [dataclasses.replace(base, c_t=r * base.c_n, alpha=s['alpha'], beta=s['beta'],
                                        gamma=0.0, omega=float(w))
                    for r, s in zip(ratios, shapes) for w in omegas]
-    speeds = [f['speed'] for f in evaluate(calibration, desc='gait map calibration')]
+    calibrated = evaluate(calibration, desc='gait map calibration')
     entries = []
     for i, (ratio, shape) in enumerate(zip(ratios, shapes)):
-        mine = speeds[i * len(omegas):(i + 1) * len(omegas)]
+        mine = calibrated[i * len(omegas):(i + 1) * len(omegas)]
         entries.append(MapEntry(float(ratio), round(shape['alpha'], 5), round(shape['beta'], 5),
-                                tuple(float(w) for w in omegas), tuple(round(v, 6) for v in mine)))
+                                tuple(float(w) for w in omegas),
+                                tuple(round(f['speed'], 6) for f in mine),
+                                tuple(round(f['power_in'], 6) for f in mine)))
     return entries
 
 

@@ -1,13 +1,16 @@
 """Whole rollouts: conservation, direction of travel, symmetry, scaling, integrator accuracy."""
+import functools
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 from snake_description.description import load_description
-from snake_gait.core import SerpenoidParams
+from snake_gait.core import SerpenoidParams, serpenoid
 from snake_sim.core import chain
 from snake_sim.core.friction import FrictionModel
-from snake_sim.core.integrators import servo_acceleration, servo_step
+from snake_sim.core.integrators import ServoStepWorkspace, servo_acceleration, servo_step
+from snake_sim.core.kinematic import relative_headings
 from snake_sim.core.model import SnakeModel, absolute_from_generalized
 from snake_sim.core.rollout import simulate
 from snake_sim.core.servo import ServoModel
@@ -55,17 +58,19 @@ def test_frictionless_torque_free_motion_conserves_energy_and_momenta():
     np.testing.assert_allclose(energy / energy[0], 1.0, rtol=1e-8)
     assert np.ptp(sol.y[2]) > 0.1                       # it really moved
 
-    # The fixed-step servo integrator (semi-implicit Euler) drifts at first order in dt.
+    # The fixed-step servo integrator drifts at second order in dt.
     drifts = []
     for dt in (1e-3, 5e-4):
-        z, zd = z0, zd0
+        z, zd, zd_prev = z0, zd0, zd0
         for _ in range(int(round(0.5 / dt))):
-            z, zd = servo_step(model, FRICTIONLESS, NO_TORQUE, z, zd, zero, zero, dt)[:2]
+            z, zd_new, _ = servo_step(model, FRICTIONLESS, NO_TORQUE, z, zd, zero, zero, dt, q_start=zero,
+                                      dq_start=zero, zd_prev=zd_prev)
+            zd_prev, zd = zd, zd_new
         linear_1, angular_1, energy_1 = momenta(model, z, zd)
         drifts.append(np.array([np.abs(linear_1 - linear[0]).max(), abs(angular_1 - angular[0]),
                                 abs(energy_1 - energy[0])]))
-    assert np.all(drifts[0] < 0.05 * np.array([np.abs(linear[0]).max(), abs(angular[0]), energy[0]]))
-    assert np.all(drifts[1] < 0.6 * drifts[0])
+    assert np.all(drifts[0] < 1e-3 * np.array([np.abs(linear[0]).max(), abs(angular[0]), energy[0]]))
+    assert np.all(drifts[1] < 0.3 * drifts[0])
 
 
 def test_kinematic_shape_changes_without_friction_keep_momentum():
@@ -112,14 +117,22 @@ def test_isotropic_friction_gives_no_net_motion():
 
 
 def test_gamma_sign_mirrors_the_turn():
-    """Averaged figures: gamma -> -gamma keeps the speed and reverses the heading rate."""
+    """The mirror image of a turning gait: -phi_i(t) is the serpenoid with beta, gamma and
+    omega negated (the wave still runs head to tail). It keeps every speed and reverses
+    the heading rate; gamma -> -gamma alone is the mirror shifted by half a period, which
+    keeps the heading rate and the power but not the chords (they depend on where in the
+    sway the period boundaries fall, by ~sway / turning radius)."""
     friction = FrictionModel.from_surface(DESCRIPTION.surface('paper_fig3'))    # fast transients
     left = simulate(MODEL, friction, SerpenoidParams(0.5, 0.8, 0.15, 6.0), duration=4.2).summary
-    right = simulate(MODEL, friction, SerpenoidParams(0.5, 0.8, -0.15, 6.0), duration=4.2).summary
+    mirror = simulate(MODEL, friction, SerpenoidParams(0.5, -0.8, -0.15, -6.0), duration=4.2).summary
+    shifted = simulate(MODEL, friction, SerpenoidParams(0.5, 0.8, -0.15, 6.0), duration=4.2).summary
     assert left['heading_rate'] > 0.05                  # gamma > 0 curves the body left: CCW turn
-    assert np.isclose(left['heading_rate'], -right['heading_rate'], rtol=1e-6)
-    assert np.isclose(left['speed'], right['speed'], rtol=1e-6)
-    assert np.isclose(left['power_in'], right['power_in'], rtol=1e-6)
+    for key in ('speed', 'arc_speed', 'power_in', 'turning_radius'):
+        sign = -1.0 if key == 'turning_radius' else 1.0
+        assert np.isclose(left[key], sign * mirror[key], rtol=1e-6), key
+    assert np.isclose(left['heading_rate'], -mirror['heading_rate'], rtol=1e-6)
+    assert np.isclose(left['heading_rate'], -shifted['heading_rate'], rtol=1e-6)
+    assert np.isclose(left['power_in'], shifted['power_in'], rtol=1e-6)
 
 
 def test_speed_is_proportional_to_omega_when_inertia_is_small():
@@ -144,16 +157,17 @@ def test_kinematic_fixed_step_agrees_with_adaptive_and_converges():
 
 @pytest.mark.slow
 def test_servo_fixed_step_agrees_with_adaptive_and_converges():
-    """Semi-implicit Euler is first order: halving dt about halves a <0.1 % difference."""
+    """The fixed step is second order: halving dt about quarters a <0.1 % difference (the gait
+    reaches the torque-speed envelope)."""
     kwargs = dict(duration=3.2, mode='servo', servo=SERVO)
     fixed = simulate(MODEL, VISCOUS, FAST_GAIT, **kwargs).summary
     half = simulate(MODEL, VISCOUS, FAST_GAIT, dt=5e-4, **kwargs).summary
     adaptive = simulate(MODEL, VISCOUS, FAST_GAIT, integrator='adaptive', **kwargs).summary
     assert adaptive['energy_balance_residual'] < 1e-6
     for key in ('speed', 'power_in', 'power_loss'):
-        assert np.isclose(fixed[key], half[key], rtol=2e-3), key
-        assert np.isclose(fixed[key], adaptive[key], rtol=2e-3), key
-        assert abs(half[key] - adaptive[key]) < 0.7 * abs(fixed[key] - adaptive[key]), key
+        assert np.isclose(fixed[key], half[key], rtol=1e-3), key
+        assert np.isclose(fixed[key], adaptive[key], rtol=1e-3), key
+        assert abs(half[key] - adaptive[key]) < 0.4 * abs(fixed[key] - adaptive[key]), key
     assert 0 < adaptive['tracking_error_rms'] < 0.05
 
 
@@ -162,3 +176,87 @@ def test_coulomb_adaptive_energy_balance():
     summary = simulate(MODEL, coulomb, FAST_GAIT, duration=3.2, integrator='adaptive').summary
     assert summary['energy_balance_residual'] < 1e-6
     assert summary['power_loss'] > 0
+
+
+# The paper gait on its surface, n = 9 and 6, from rest: 2 transient periods, 3 averaged.
+PAPER_GAIT = SerpenoidParams(alpha=0.7, beta=0.8, gamma=0.0, omega=3.0)
+PERIOD = 2.0 * np.pi / PAPER_GAIT.omega
+SKIP, PERIODS = 2, 3
+
+
+@functools.cache
+def paper_gait_servo(n_links, dt):
+    """(net COM speed from positions, from the integral of the COM velocity (m/s), summary, trajectory):
+    the whole periods after the transient, COM interpolated linearly at the exact window ends."""
+    description = DESCRIPTION.with_overrides(n_links=n_links)
+    model, servo = SnakeModel.from_description(description), ServoModel.from_description(description)
+    result = simulate(model, VISCOUS, PAPER_GAIT, duration=(SKIP + PERIODS) * PERIOD, dt=dt, mode='servo',
+                      servo=servo, record=True, skip_periods=SKIP)
+    traj = result.trajectory
+    t, start, end = traj['t'], SKIP * PERIOD, (SKIP + PERIODS) * PERIOD
+
+    def at(key, time):
+        return np.interp(time, t, traj[key])
+    displacement = np.array([at('com_x', end) - at('com_x', start), at('com_y', end) - at('com_y', start)])
+    inside = (t > start) & (t < end)
+    times = np.r_[start, t[inside], end]
+    integral = np.array([np.trapezoid(np.r_[at(key, start), traj[key][inside], at(key, end)], times)
+                         for key in ('com_vx', 'com_vy')])
+    return displacement, integral, result.summary, traj
+
+
+@pytest.mark.parametrize('dt', [1e-3, 2e-3])
+def test_com_position_is_the_integral_of_the_com_velocity(dt):
+    """Positions are the trapezoid integral of the velocities: the net COM displacement over the
+    averaged periods equals the integral of the sampled COM velocity (semi-implicit Euler: 2.6 %
+    apart at 1 kHz; now ~1e-8)."""
+    displacement, integral, _, _ = paper_gait_servo(9, dt)
+    assert np.linalg.norm(displacement) / (PERIODS * PERIOD) > 0.07           # m/s: it really crawls
+    assert np.linalg.norm(displacement - integral) < 1e-6 * np.linalg.norm(displacement)
+
+
+@pytest.mark.parametrize('n_links', [9, 6])
+@pytest.mark.parametrize('dt', [1e-3, 2e-3])
+def test_steady_state_energy_balance(n_links, dt):
+    """Whole periods in steady state: mean P_in = mean P_L of the sampled series to 1e-4 (measured
+    ~1e-5 at 1 kHz, ~4e-5 at 0.5 kHz; semi-implicit Euler: 2e-3 at 1 kHz). The servo torque is
+    sampled at the end state, simultaneous with the joint speed."""
+    _, _, summary, traj = paper_gait_servo(n_links, dt)
+    t, start, end = traj['t'], SKIP * PERIOD, (SKIP + PERIODS) * PERIOD
+    kinetic_change = np.interp(end, t, traj['kinetic_energy']) - np.interp(start, t, traj['kinetic_energy'])
+    assert abs(kinetic_change) < 1e-6 * summary['power_in'] * (end - start)   # steady: K_E periodic
+    assert abs(summary['power_in'] - summary['power_loss']) <= 1e-4 * summary['power_in']
+
+
+def test_halving_dt_changes_speed_and_power_little():
+    """1 kHz is converged: halving dt changes the net speed and P_in by < 0.1 % (measured 3e-5, 1e-5)."""
+    coarse, fine = paper_gait_servo(9, 1e-3), paper_gait_servo(9, 5e-4)
+    speeds = [np.linalg.norm(run[0]) for run in (coarse, fine)]
+    assert abs(speeds[1] / speeds[0] - 1.0) < 2e-4
+    assert abs(fine[2]['power_in'] / coarse[2]['power_in'] - 1.0) < 2e-4
+
+
+def test_servo_fixed_step_is_second_order():
+    """The state after 1 s against a tight LSODA solution: the error quarters when dt halves."""
+    nq, n_joints = MODEL.nq, MODEL.n_joints
+    q0, dq0, _ = serpenoid(0.0, PAPER_GAIT, n_joints)
+    z0 = np.zeros(nq)
+    z0[2:] = relative_headings(q0) - relative_headings(q0).mean()
+
+    def rhs(t, y):
+        q, dq, _ = serpenoid(t, PAPER_GAIT, n_joints)
+        return np.concatenate([y[nq:], servo_acceleration(MODEL, VISCOUS, SERVO, y[:nq], y[nq:], q, dq)[0]])
+    exact = solve_ivp(rhs, (0.0, 1.0), np.r_[z0, np.zeros(nq)], method='LSODA', rtol=1e-11, atol=1e-13)
+    assert exact.success
+    errors = []
+    for dt in (2e-3, 1e-3, 5e-4):
+        workspace = ServoStepWorkspace(MODEL, VISCOUS, SERVO, dt)
+        z, zd, zd_prev, q_start, dq_start = z0, np.zeros(nq), np.zeros(nq), q0, dq0
+        for k in range(1, int(round(1.0 / dt)) + 1):
+            q, dq, _ = serpenoid(k * dt, PAPER_GAIT, n_joints)
+            z, zd_new, _ = workspace.step(z, zd, q, dq, q_start, dq_start, zd_prev)
+            zd_prev, zd, q_start, dq_start = zd, zd_new, q, dq
+        errors.append(np.abs(np.r_[z, zd] - exact.y[:, -1]).max())
+    assert errors[1] < 2e-4                                   # rad, rad/s at 1 kHz
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    np.testing.assert_allclose(ratios, 4.0, rtol=0.1)

@@ -4,7 +4,7 @@ import pytest
 
 from snake_description.description import load_description
 from snake_gait.core import SerpenoidParams, serpenoid
-from snake_sim.core import SnakeStepper, dynamics, integrators
+from snake_sim.core import SnakeStepper, chain, dynamics, integrators
 from snake_sim.core.friction import FrictionModel
 from snake_sim.core.integrators import ServoStepWorkspace, servo_step
 from snake_sim.core.model import SnakeModel, absolute_from_generalized, generalized_from_absolute
@@ -19,12 +19,22 @@ DT = 1e-3
 
 
 def random_case(rng, model, scale):
-    """A random state and reference; larger scales push joints onto the torque-speed envelope."""
+    """A random state, previous velocity, end and start reference: the arguments of
+    ``ServoStepWorkspace.step``; larger scales push joints onto the torque-speed envelope."""
     z = np.concatenate([rng.normal(size=2), rng.uniform(-np.pi, np.pi, model.n_links)])
     zd = scale * rng.normal(size=model.nv)
+    zd_prev = zd + 0.05 * scale * rng.normal(size=model.nv)
     q_ref = np.diff(z[2:]) + 0.2 * scale * rng.normal(size=model.n_joints)
     dq_ref = np.diff(zd[2:]) + scale * rng.normal(size=model.n_joints)
-    return z, zd, q_ref, dq_ref
+    q_start = q_ref - DT * dq_ref + 1e-3 * scale * rng.normal(size=model.n_joints)
+    dq_start = dq_ref + 0.05 * scale * rng.normal(size=model.n_joints)
+    return z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev
+
+
+def reference_step(model, friction, servo, z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev):
+    """servo_step with the workspace's argument order."""
+    return servo_step(model, friction, servo, z, zd, q_ref, dq_ref, DT, q_start=q_start, dq_start=dq_start,
+                      zd_prev=zd_prev)
 
 
 @pytest.fixture
@@ -53,7 +63,7 @@ def test_workspace_step_equals_servo_step(kind, paper_torque, rotor_inertia, n_l
     cases, general = 60, 0
     for trial in range(cases):
         case = random_case(rng, model, scale=(0.05, 0.5, 4.0)[trial % 3])
-        expected = servo_step(model, friction, servo, *case, DT)
+        expected = reference_step(model, friction, servo, *case)
         before = len(active_set_calls)
         got = workspace.step(*case)
         general += len(active_set_calls) - before
@@ -65,31 +75,65 @@ def test_workspace_step_equals_servo_step(kind, paper_torque, rotor_inertia, n_l
 
 def test_fast_path_equals_crba_rnea_step():
     """The PD step written with the recursive algorithms in generalised coordinates:
-    ``(M(q) + dt (kd + dt kp) I_joints) v_new = M v + dt (-rnea(q, v, 0, f_ext) + [0, pd_a])``."""
+    at q_h = q + dt/2 v, with friction's damping matrix ``K`` (columns ``rnea(q_h, 0, 0, f_ext(e_j))``,
+    viscous only; Coulomb friction is explicit at w), ``c = rnea(q_h, w, 0, f_ext(w) or none)``,
+    ``(M(q_h) + dt/2 K + dt (kd/2 + dt kp/4) I_joints) v_new = (M - dt/2 K) v - dt c + dt [0, pd_a]``,
+    ``q_new = q + dt/2 (v + v_new)`` and the torque the PD law at the end state."""
     rng = np.random.default_rng(7)
     servo = ServoModel(SERVO.kp, SERVO.kd, SERVO.torque_limit, SERVO.velocity_limit, rotor_inertia=3e-4)
-    damping = SERVO.kd + DT * SERVO.kp
+    damping = SERVO.kd / 2 + DT * SERVO.kp / 4
+    joints = np.diag(np.r_[np.zeros(3), np.ones(MODEL.n_joints)])
+    zero = np.zeros(MODEL.nv)
+
+    def friction_forces(friction, q, v):
+        return dynamics.friction_body_forces(MODEL, friction, dynamics.body_velocities(MODEL, q, v))[0]
     for kind in ('viscous', 'coulomb'):
         friction = FrictionModel.from_surface(SURFACE, kind=kind)
         workspace = ServoStepWorkspace(MODEL, friction, servo, DT)
         for _ in range(20):
-            z, zd, q_ref, dq_ref = random_case(rng, MODEL, scale=0.05)
+            z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev = random_case(rng, MODEL, scale=0.05)
             q, v = generalized_from_absolute(z), generalized_from_absolute(zd)
-            f_ext, _ = dynamics.friction_body_forces(MODEL, friction, dynamics.body_velocities(MODEL, q, v))
-            bias = dynamics.rnea(MODEL, q, v, np.zeros(MODEL.nv), f_ext)
-            joints = np.diag(np.r_[np.zeros(3), np.ones(MODEL.n_joints)])
-            mass = dynamics.crba(MODEL, q) + servo.rotor_inertia * joints
-            pd_a = SERVO.kp * (q_ref - q[3:]) + SERVO.kd * dq_ref
-            v_new = np.linalg.solve(mass + DT * damping * joints,
-                                    mass @ v + DT * (np.r_[np.zeros(3), pd_a] - bias))
-            tau = pd_a - damping * v_new[3:]
-            assert np.all(np.abs(tau) + SERVO.torque_limit / SERVO.velocity_limit * np.abs(v_new[3:])
+            w = generalized_from_absolute(1.5 * zd - 0.5 * zd_prev)
+            q_half = q + DT / 2 * v
+            mass = dynamics.crba(MODEL, q_half) + servo.rotor_inertia * joints
+            if friction.is_linear:
+                stiffness = np.column_stack([dynamics.rnea(MODEL, q_half, zero, zero,
+                                                           friction_forces(friction, q_half, e))
+                                             for e in np.eye(MODEL.nv)])
+                bias = dynamics.rnea(MODEL, q_half, w, zero)
+            else:
+                stiffness = np.zeros_like(mass)
+                bias = dynamics.rnea(MODEL, q_half, w, zero, friction_forces(friction, q_half, w))
+            pd_a = (SERVO.kp * ((q_start + q_ref) / 2 - q[3:] - DT / 4 * v[3:])
+                    + SERVO.kd * ((dq_start + dq_ref) / 2 - v[3:] / 2))
+            v_new = np.linalg.solve(mass + DT / 2 * stiffness + DT * damping * joints,
+                                    (mass - DT / 2 * stiffness) @ v + DT * (np.r_[np.zeros(3), pd_a] - bias))
+            q_new = q + DT / 2 * (v + v_new)
+            tau_mid = pd_a - damping * v_new[3:]
+            dphi_mid = (v[3:] + v_new[3:]) / 2
+            assert np.all(np.abs(tau_mid) + SERVO.torque_limit / SERVO.velocity_limit * np.abs(dphi_mid)
                           < SERVO.torque_limit), 'the case must stay on the PD piece'
-            z_new, zd_new, tau_new = workspace.step(z, zd, q_ref, dq_ref)
-            zd_expected = absolute_from_generalized(v_new)
-            np.testing.assert_allclose(zd_new, zd_expected, rtol=1e-10, atol=1e-10)
-            np.testing.assert_allclose(z_new, z + DT * zd_expected, rtol=1e-10, atol=1e-10)
+            tau = SERVO.kp * (q_ref - q_new[3:]) + SERVO.kd * (dq_ref - v_new[3:])
+            z_new, zd_new, tau_new = workspace.step(z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev)
+            np.testing.assert_allclose(zd_new, absolute_from_generalized(v_new), rtol=1e-10, atol=1e-10)
+            np.testing.assert_allclose(z_new, absolute_from_generalized(q_new), rtol=1e-10, atol=1e-10)
             np.testing.assert_allclose(tau_new, tau, rtol=1e-10, atol=1e-10)
+
+
+def test_viscous_damping_is_the_friction_force():
+    """``viscous_damping`` (the implicit part of the step) is minus the Jacobian of chain.friction_force."""
+    rng = np.random.default_rng(3)
+    for paper_torque in (False, True):
+        friction = FrictionModel.from_surface(SURFACE, paper_torque=paper_torque)
+        theta = rng.uniform(-np.pi, np.pi, (4, MODEL.n_links))
+        cos, sin = np.cos(theta), np.sin(theta)
+        zd = rng.normal(size=(4, MODEL.nv))
+        velocities = chain.link_velocities(MODEL, zd, cos, sin)
+        force, power = chain.friction_force(MODEL, friction, velocities, cos, sin)
+        damping = integrators.viscous_damping(MODEL, friction, cos, sin)
+        np.testing.assert_allclose(-np.einsum('bij,bj->bi', damping, zd), force, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.swapaxes(damping, 1, 2), damping, atol=1e-14)
+        np.testing.assert_allclose(np.einsum('bi,bij,bj->b', zd, damping, zd), -power, rtol=1e-12)
 
 
 @pytest.mark.parametrize('gait', [SerpenoidParams(0.7, 0.8, 0.0, 3.0), SerpenoidParams(0.5, 0.8, 0.1, 6.0)],
@@ -104,10 +148,12 @@ def test_servo_rollout_equals_reference_loop(gait, active_set_calls):
     q0 = serpenoid(0.0, gait, MODEL.n_joints)[0]
     headings = np.r_[0.0, np.cumsum(q0)]
     z, zd = np.r_[0.0, 0.0, headings - headings.mean()], np.zeros(MODEL.nv)
+    zd_prev, (q_start, dq_start, _) = zd, serpenoid(0.0, gait, MODEL.n_joints)
     steps = 800
     for k in range(1, steps + 1):
         q, dq, _ = serpenoid(k * DT, gait, MODEL.n_joints)
-        z, zd, tau = servo_step(MODEL, friction, SERVO, z, zd, q, dq, DT)
+        z, zd_new, tau = reference_step(MODEL, friction, SERVO, z, zd, q, dq, q_start, dq_start, zd_prev)
+        zd_prev, zd, q_start, dq_start = zd, zd_new, q, dq
     got = [trajectory[key][steps] for key in ('base_x', 'base_y', 'base_heading')]
     np.testing.assert_allclose(got, z[:3], rtol=0, atol=1e-10)
     np.testing.assert_allclose(trajectory['joint_positions'][steps], np.diff(z[2:]), rtol=0, atol=1e-10)

@@ -4,7 +4,7 @@ import pytest
 
 from snake_description.description import load_description
 from snake_gait.core import SerpenoidParams, serpenoid
-from snake_sim.core import SnakeState, SnakeStepper
+from snake_sim.core import SnakeState, SnakeStepper, integrators
 from snake_sim.core.friction import FrictionModel
 from snake_sim.core.kinematic import relative_headings
 from snake_sim.core.model import SnakeModel
@@ -62,13 +62,36 @@ def test_stepper_reproduces_the_servo_rollout():
                        record=True)
     traj = rollout.trajectory
     stepper = SnakeStepper(DESCRIPTION, SURFACE)
-    stepper.reset(joint_positions=serpenoid(0.0, GAIT, N_JOINTS)[0],
-                  base_pose=(0.0, 0.0, start_heading(GAIT)))
+    q0, dq0, _ = serpenoid(0.0, GAIT, N_JOINTS)
+    stepper.reset(joint_positions=q0, base_pose=(0.0, 0.0, start_heading(GAIT)), reference=(q0, dq0))
     state = run(stepper, GAIT, 1000)
     np.testing.assert_allclose(state.base_pose, [traj['base_x'][1000], traj['base_y'][1000],
                                                  traj['base_heading'][1000]], atol=1e-10)
     np.testing.assert_allclose(state.joint_efforts, traj['joint_torques'][1000], atol=1e-9)
     np.testing.assert_allclose(state.com_velocity, [traj['com_vx'][1000], traj['com_vy'][1000]], atol=1e-10)
+
+
+def test_step_starts_from_the_previous_reference():
+    """The servo law is the trapezoid over the step: a step starts from the previous step's
+    reference; the first step after reset from its own (or from ``reset(reference=...)``)."""
+    model = SnakeModel.from_description(DESCRIPTION)
+    workspace = integrators.ServoStepWorkspace(model, FrictionModel.from_surface(SURFACE),
+                                               ServoModel.from_description(DESCRIPTION), 1e-3)
+    (q1, dq1, _), (q2, dq2, _) = serpenoid(1e-3, GAIT, N_JOINTS), serpenoid(2e-3, GAIT, N_JOINTS)
+    stepper = SnakeStepper(DESCRIPTION, SURFACE)
+    stepper.step(q1, dq1)
+    stepper.step(q2, dq2)
+    z0 = np.zeros(model.nq)
+    rest = np.zeros(model.nv)
+    z1, zd1, _ = workspace.step(z0, rest, q1, dq1, q1, dq1, rest)
+    z2, zd2, tau2 = workspace.step(z1, zd1, q2, dq2, q1, dq1, rest)
+    np.testing.assert_array_equal(stepper.state.base_pose, z2[:3])
+    np.testing.assert_array_equal(stepper.state.joint_efforts, tau2)
+    start = (0.5 * q1, 0.5 * dq1)
+    stepper.reset(reference=start)
+    stepper.step(q1, dq1)
+    expected = workspace.step(z0, rest, q1, dq1, *start, rest)[0]
+    np.testing.assert_array_equal(stepper.state.base_pose, expected[:3])
 
 
 def test_mirrored_reference_mirrors_the_path():
