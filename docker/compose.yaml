@@ -56,8 +56,17 @@ services:
               "interface:=socketcan", "channel:=${CAN_CHANNEL:-can0}",
               "record:=${RECORD:-false}"]
 
+  # The hardware stack with no CAN at all: bridge and emulated modules in one
+  # process on a python-can virtual bus (a bench check of gait, bridge, monitor).
+  loopback:
+    <<: *snake
+    profiles: [loopback]
+    command: [ros2, launch, snake_bringup, hardware.launch.py, "loopback:=true",
+              "record:=${RECORD:-false}"]
+
   # Bench check without modules: CAN_CHANNEL=vcan0, tools/can_up.sh vcan0,
-  # then the emulated nine modules answer the bridge.
+  # then the emulated nine modules answer the bridge (or, in one service,
+  # hardware.launch.py emulator:=true channel:=vcan0).
   module_emulator:
     <<: *snake
     profiles: [emulator]

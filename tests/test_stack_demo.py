@@ -11,20 +11,20 @@ Tolerances (live vs offline): speed 3 %; P_in, cost of transport, P_L and
 P_L/K_E 10 %; tow efficiency 15 %. The demo's figures must be the report's
 (P_L, K_E from the sim's energy integrals recorded in the bag). What differs
 live: the reference arrives as 50 Hz trajectories of 20 ms points (linear
-interpolation), the gait's phase follows a jittery wall clock, and on a loaded
-2-core machine a late trajectory or a physics catch-up leaves a short
-reference step whose torque spike adds power (a few % in a short run); speed
-is hardly affected. The comparison needs a
-sim that kept real time: if it fell more than 1 s behind and gave time up
-(``overruns`` in its diagnostics) the test fails first and says so, with the
-load average; a failed comparison lists the times the sim ran out of
-trajectory and held its pose in the averaging window (state ``ended`` or
-``stale``: the gait's messages reached it late, a machine too busy).
+interpolation). The stack runs on the sim's /clock, so the machine's speed
+does not enter: nothing here bounds the real-time factor or wall time, and
+the same demo run again with the sim starved (asked for twice real time
+while busy processes take most of the CPU, so it runs slower than asked)
+must give the same figures within 2 %. A failed comparison lists the times the sim ran out of trajectory and
+held its pose in the averaging window (state ``ended`` or ``stale``).
 """
+import contextlib
 import json
 import os
 import pathlib
+import signal
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -40,10 +40,11 @@ START = (pathlib.Path(__file__).resolve().parents[1] / 'ros2_ws' / 'install' / '
          / 'lib' / 'snake_bringup' / 'start')
 
 
-def run_demo(ros_env, output):
+def run_demo(ros_env, output, *arguments, timeout_s=300):
     command = [str(START), 'demo', '--duration',
-               str(DURATION_S), '--output', str(output), '--json']
-    done = subprocess.run(command, env=ros_env, capture_output=True, text=True, timeout=150)
+               str(DURATION_S), '--output', str(output), '--json', *arguments]
+    done = subprocess.run(command, env=ros_env, capture_output=True, text=True,
+                          timeout=timeout_s)
     assert done.returncode == 0, f'demo failed ({done.returncode}):\n{done.stdout}\n{done.stderr}'
     return json.loads(done.stdout.strip().splitlines()[-1]), done.stdout
 
@@ -96,11 +97,15 @@ def test_demo_records_the_stack_and_reports_what_the_dynamics_core_predicts(ros_
     storage, topics, messages = read_bag(bag_path)
     assert storage == 'mcap'
     expected = {interface.JOINT_STATES_TOPIC: ('sensor_msgs/msg/JointState', 100.0),
-                interface.ODOM_TOPIC: ('nav_msgs/msg/Odometry', 100.0),
-                interface.TRAJECTORY_TOPIC: ('trajectory_msgs/msg/JointTrajectory', 50.0)}
-    for topic, (msgtype, rate_hz) in expected.items():
+                interface.ODOM_TOPIC: ('nav_msgs/msg/Odometry', 100.0)}
+    for topic, (msgtype, rate_hz) in expected.items():   # per second of sim time
         assert topics[topic].msgtype == msgtype
         assert topics[topic].message_count >= 0.9 * rate_hz * DURATION_S, topic
+    # The gait ticks on sim time; late on a busy machine it skips ticks, but its
+    # trajectories (0.5 s each) leave no gap: the sim waits for the next one.
+    assert topics[interface.TRAJECTORY_TOPIC].msgtype == 'trajectory_msgs/msg/JointTrajectory'
+    trajectory_stamps = [stamp_s(m) for m in messages[interface.TRAJECTORY_TOPIC]]
+    assert np.max(np.diff(trajectory_stamps)) <= 0.5 + 1e-6, 'a gap in the gait\'s reference'
     states = messages[interface.JOINT_STATES_TOPIC]
     assert all(list(m.name) == list(ROBOT.joint_names) for m in states)
     t_states = np.array([stamp_s(m) for m in states])
@@ -108,11 +113,7 @@ def test_demo_records_the_stack_and_reports_what_the_dynamics_core_predicts(ros_
     assert np.median(np.diff(t_states)) == pytest.approx(0.01, rel=1e-3)
     statuses = {s.name for m in messages[interface.DIAGNOSTICS_TOPIC] for s in m.status}
     assert {'snake_sim: sim_node', 'snake_gait: energy_monitor'} <= statuses
-    # A machine too busy to run the sim in real time invalidates the comparison: say so.
-    assert summary['overruns'] == 0, (
-        f'the sim fell behind real time and gave up {summary["forgiven_s"]} s '
-        f'(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)')
-    assert summary['real_time_factor'] == pytest.approx(1.0, abs=0.1)
+    assert summary['real_time_factor_target'] == 1.0 and summary['real_time_factor'] > 0
 
     # When the gait left the straight pose, on the joint-state clock.
     trajectories = messages[interface.TRAJECTORY_TOPIC]
@@ -158,3 +159,36 @@ def test_demo_records_the_stack_and_reports_what_the_dynamics_core_predicts(ros_
             f'{key}: demo {summary[key]} vs offline {expected_value}; {context}'
     assert summary['tracking_error_percent'] < 3.0, context
     assert offline.tracking_error_percent < 3.0
+
+    # The same demo with the sim starved: asked for twice real time while busy
+    # processes take most of the CPU, it runs slower than asked; same figures.
+    with cpu_hogs(2 * os.cpu_count()):
+        starved, starved_stdout = run_demo(ros_env, tmp_path / 'starved',
+                                           'real_time_factor:=2', timeout_s=900)
+    assert starved['real_time_factor'] < 0.9 * 2, (
+        f'the sim kept the asked pace (RTF {starved["real_time_factor"]:.2f} of 2): not '
+        f'starved, the comparison below shows nothing')
+    # Whole-period averages of the steady gait; the stop takes wall time while the sim
+    # runs on, so a run may hold one period more than the other.
+    assert starved['periods_averaged'] >= 2, starved_stdout
+    for key in ('speed', 'power_in', 'power_loss', 'loss_ratio', 'cost_of_transport',
+                'tow_efficiency'):
+        assert starved[key] == pytest.approx(summary[key], rel=0.02), (
+            f'{key}: starved (RTF {starved["real_time_factor"]:.2f}, '
+            f'{starved["periods_averaged"]} periods) {starved[key]} vs unloaded (RTF '
+            f'{summary["real_time_factor"]:.2f}, {summary["periods_averaged"]} periods) '
+            f'{summary[key]}\n{starved_stdout}')
+    assert starved['tracking_error_percent'] < 3.0, starved_stdout
+
+
+@contextlib.contextmanager
+def cpu_hogs(count):
+    """``count`` busy processes at the sim's priority for the duration of the block."""
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
+                             start_new_session=True) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for hog in hogs:
+            os.killpg(hog.pid, signal.SIGKILL)
+            hog.wait()

@@ -10,5 +10,5 @@ sim_node:
     surface: paper_efficient    # C_T/C_N = 0.1; energy_monitor.yaml names the same
     friction: viscous
     real_time_factor: 1.0
-    publish_clock: false        # true: others need use_sim_time
+    publish_clock: true         # /clock: the stack runs on sim time (use_sim_time, stacks.py)
     command_timeout_s: 0.5      # s without a trajectory -> hold pose

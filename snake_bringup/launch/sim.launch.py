@@ -1,8 +1,11 @@
-"""``ros2 launch snake_bringup sim.launch.py [record:=true] [bag:=DIR]``
+"""``ros2 launch snake_bringup sim.launch.py [surface:=NAME] [friction:=viscous|coulomb]
+[real_time_factor:=X] [record:=true] [bag:=DIR]``
 
 The simulated snake: sim_node (snake_sim), gait_node and energy_monitor
 (snake_gait), optionally the bag recorder; the processes of
-``snake_bringup.stacks.STACKS['sim']``, as ``make demo`` starts them.
+``snake_bringup.stacks.STACKS['sim']``, as ``make demo`` starts them.  The sim
+publishes ``/clock`` and every node runs with ``use_sim_time``: a machine too
+slow for real time runs the stack slower, with the same physics.
 """
 import runpy
 from pathlib import Path

@@ -1,6 +1,6 @@
 """``start``: run a stack as separate processes without ``ros2 launch``, and the demo.
 
-    start demo [--duration S] [--output DIR] [--domain-id N]
+    start demo [--duration S] [--output DIR] [--domain-id N] [NAME:=VALUE ...]
     start sim|hardware [--domain-id N] [NAME:=VALUE ...]
 
 For pip-only machines, where ``launch`` is not installable: it starts the same
@@ -9,14 +9,20 @@ executables with the same parameter files as ``sim.launch.py`` /
 session of its own with its output in a log file, DDS discovery on loopback
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and one ``ROS_DOMAIN_ID``
 (``--domain-id``, else ``$ROS_DOMAIN_ID``, else 37). ``NAME:=VALUE`` are the
-stack's launch arguments (``record:=true bag:=DIR``, ``channel:=vcan0``).
-Ctrl-C stops every process: SIGINT, then SIGTERM, then SIGKILL, each after a
-grace period.
+stack's launch arguments (``record:=true bag:=DIR``, ``channel:=vcan0``,
+``loopback:=true``, ``params_file:=FILE``: a parameter file of your own over
+every node's, e.g. lower rates for a slow machine), all checked before any
+process starts (a bad one: one line, exit 2). Ctrl-C stops every process: SIGINT, then SIGTERM, then SIGKILL,
+each after a grace period; so does the exit of any process (the bridge without
+its bus, say): the stack ends with it, the reason printed, exit code 1.
 
 ``start demo`` runs the sim stack with the recorder, waits until every node is
 up and the recorder records, enables the gait (the paper's efficient gait,
 ``gait.yaml``) and lets it crawl for ``--duration`` seconds (default 20) with a
-progress bar; then it stops the processes, runs ``report`` on the bag and
+progress bar (seconds of sim time: the stack runs on the sim's /clock, so a
+machine too slow for real time takes longer, with the same physics; the sim
+stack's launch arguments apply, e.g. ``surface:=paper_fig3``,
+``real_time_factor:=2``); then it stops the processes, runs ``report`` on the bag and
 prints a table of the figures (speed, average power, P_L/K_E, cost of
 transport, tow efficiency, tracking error) and where the bag, the report and
 the logs are: ``DIR/bag``, ``DIR/report``, ``DIR/logs`` (default
@@ -52,6 +58,8 @@ SIM_STATUS = 'snake_sim: sim_node'
 # catch up), so on a busy machine the sim/bridge and the gait get the CPU first.
 NICE_INCREMENT = {stacks.RECORDER.name: 5, stacks.ENERGY_MONITOR.name: 5}
 MONITOR_STATUS = 'snake_gait: energy_monitor'
+# Below this fraction of the asked real-time factor the demo says the sim ran slow.
+RTF_NOTE_FRACTION = 0.9
 
 
 class StartError(RuntimeError):
@@ -121,10 +129,10 @@ class Child:
 
     @property
     def clean_exit(self) -> bool:
-        """Exited with 0 (or by the first SIGINT, as rclpy nodes may) without escalation."""
+        """Exited with 0 on the first signal, without escalation (every node's exit rule:
+        snake_description.node_runner)."""
         code = self.proc.returncode
-        return code is not None and self.signals_sent[:1] != ['SIGKILL'] and \
-            len(self.signals_sent) <= 1 and code in (0, -signal.SIGINT, 130)
+        return code == 0 and self.signals_sent[:1] != ['SIGKILL'] and len(self.signals_sent) <= 1
 
 
 def install_root() -> Path:
@@ -157,7 +165,8 @@ def stop_children(children: list[Child]) -> dict:
 def check_alive(children: list[Child]) -> None:
     for child in children:
         if not child.running():
-            raise StartError(f'{child.name} exited with code {child.proc.returncode}; '
+            raise StartError(f'{child.name} exited with code {child.proc.returncode}, and '
+                             f'the stack ends with it; '
                              f'its log ({child.log_path}) ends:\n{child.log_tail()}')
 
 
@@ -171,6 +180,10 @@ class StackView:
     """What the starter learns from /diagnostics: the latest key values per status."""
     latest: dict = dataclasses.field(default_factory=dict)      # status name -> {key: str}
     sim_pace: list = dataclasses.field(default_factory=list)    # (wall s received, sim s)
+    sim_time_s: float = math.nan                                # latest /clock, s
+
+    def on_clock(self, msg) -> None:
+        self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9
 
     def on_diagnostics(self, msg) -> None:
         for status in msg.status:
@@ -220,6 +233,7 @@ class Watcher:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
 
         from snake_description import interface
         self._rclpy = rclpy
@@ -231,6 +245,7 @@ class Watcher:
         self.view = StackView()
         self.node.create_subscription(DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
                                       self.view.on_diagnostics, 50)
+        self.node.create_subscription(Clock, '/clock', self.view.on_clock, 10)
         from rclpy.executors import SingleThreadedExecutor
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -309,8 +324,9 @@ def demo_summary(segment: dict | None, view: StackView, gait_started: float) -> 
         summary.update({k: segment.get(k) for k in SEGMENT_FIGURES})
     summary['real_time_factor'] = view.real_time_factor(gait_started)
     summary['physics_load'] = view.value(SIM_STATUS, 'physics_load')
+    summary['real_time_factor_target'] = view.value(SIM_STATUS, 'real_time_factor_target')
     summary['overruns'] = view.value(SIM_STATUS, 'overruns')
-    summary['forgiven_s'] = view.value(SIM_STATUS, 'forgiven_s')
+    summary['behind_target_s'] = view.value(SIM_STATUS, 'behind_target_s')
     sim = view.latest.get(SIM_STATUS, {})
     summary['surface'] = {k: sim.get(k) for k in ('surface', 'friction', 'c_t', 'c_n')}
     return summary
@@ -343,13 +359,14 @@ def format_summary(summary: dict, duration_s: float) -> str:
         value = summary.get(key)
         text = '-' if value is None or not math.isfinite(value) else fmt.format(value)
         lines.append(f'  {label:<22} {text:>10} {unit}')
+    target = summary.get('real_time_factor_target')
     lines.append(f'  {"real-time factor":<22} {summary["real_time_factor"]:>10.3f} '
-                 f'(over the run; physics load {100 * summary["physics_load"]:.0f} % of a core)')
-    if summary.get('overruns'):
-        lines.append(f'warning: the sim fell more than 1 s behind real time '
-                     f'{summary["overruns"]:.0f} times and gave up {summary["forgiven_s"]:.2f} s: '
-                     f'this machine is overloaded (load average {os.getloadavg()[0]:.1f}); the '
-                     f'figures do not describe the robot')
+                 f'(asked {target:g}; over the run; physics load '
+                 f'{100 * summary["physics_load"]:.0f} % of a core)')
+    if summary['real_time_factor'] < RTF_NOTE_FRACTION * target:
+        lines.append(f'note: the sim ran slower than asked (this machine could not keep up, '
+                     f'load average {os.getloadavg()[0]:.1f}); every node runs on its /clock, '
+                     f'so the figures are those of the asked gait, the run just took longer')
     return '\n'.join(lines)
 
 
@@ -371,7 +388,14 @@ def demo(options) -> int:
         print(f'start: error: {bag} exists; choose another --output', file=sys.stderr)
         return 2
     env = ros_environment(options.domain_id)
-    commands = stacks.stack_command_lines('sim', root, record=True, bag=str(bag))
+    try:
+        values = dict(_launch_argument(text) for text in options.arguments)
+        if {'record', 'bag'} & set(values):
+            raise ValueError('the demo records to --output DIR/bag: no record:= or bag:=')
+        commands = stacks.stack_command_lines('sim', root, record=True, bag=str(bag), **values)
+    except ValueError as error:
+        print(f'start: error: {error}', file=sys.stderr)
+        return 2
     # The gait waits for ~/enable, which comes once the recorder records; the
     # sim's energy integrals go to the bag 5 times a second, so the report's
     # P_L/K_E interpolates them over 0.2 s at the window ends, not 1 s.
@@ -427,16 +451,20 @@ def demo(options) -> int:
 
 
 def _show_progress(watcher: Watcher, children: list[Child], duration_s: float) -> None:
-    """Run for ``duration_s`` (or until Ctrl-C) with a progress bar."""
+    """Run for ``duration_s`` seconds of sim time (or until Ctrl-C) with a progress bar."""
     from tqdm import tqdm
-    started = time.monotonic()
+    view = watcher.view
+    while not math.isfinite(view.sim_time_s):     # /clock comes with the sim's states
+        check_alive(children)
+        watcher.spin_for(0.1)
+    started = view.sim_time_s
     with tqdm(total=duration_s, unit='s', ncols=100, mininterval=PROGRESS_PERIOD_S,
-              bar_format='{l_bar}{bar}| {n:.0f}/{total:.0f} s {postfix}') as bar:
-        while (elapsed := time.monotonic() - started) < duration_s and not STOP.signal_name:
+              bar_format='{l_bar}{bar}| {n:.0f}/{total:.0f} s (sim) {postfix}') as bar:
+        while view.sim_time_s - started < duration_s and not STOP.signal_name:
             check_alive(children)
-            watcher.spin_for(min(PROGRESS_PERIOD_S, duration_s - elapsed))
-            bar.n = min(duration_s, time.monotonic() - started)
-            bar.set_postfix_str(watcher.view.progress_text())
+            watcher.spin_for(0.1)
+            bar.n = min(duration_s, view.sim_time_s - started)
+            bar.set_postfix_str(view.progress_text(), refresh=False)
 
 
 def run_stack(options) -> int:
@@ -496,11 +524,14 @@ def parse_args(argv):
     sub = parser.add_subparsers(dest='command', required=True)
     demo_parser = sub.add_parser('demo', help='run, record and report the efficient gait')
     demo_parser.add_argument('--duration', type=positive_number, default=DEFAULT_DEMO_DURATION_S,
-                             metavar='S', help='seconds of gait (default: %(default)g)')
+                             metavar='S', help='seconds of gait, sim time (default: %(default)g)')
     demo_parser.add_argument('--output', metavar='DIR', default=None,
                              help='run directory for bag/, report/, logs/ '
                                   '(default: demo_output/<date-time>)')
     demo_parser.add_argument('--json', action='store_true', help='print the figures as JSON')
+    demo_parser.add_argument('arguments', nargs='*', metavar='NAME:=VALUE',
+                             help='launch arguments of the sim stack (surface, friction, '
+                                  'real_time_factor)')
     for name in stacks.STACKS:
         stack_parser = sub.add_parser(name, help=f'run the {name} stack until Ctrl-C')
         stack_parser.add_argument('arguments', nargs='*', metavar='NAME:=VALUE',

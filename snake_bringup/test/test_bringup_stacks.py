@@ -11,7 +11,10 @@ from snake_bringup import stacks
 REPO = Path(__file__).resolve().parents[2]
 CONFIG_SOURCE = REPO / 'snake_bringup' / 'config'
 INSTALL = REPO / 'ros2_ws' / 'install'
-ALL_SPECS = {spec for specs in stacks.STACKS.values() for spec in specs} | {stacks.RECORDER}
+ALL_SPECS = {spec for specs in stacks.STACKS.values() for spec in specs} | {
+    stacks.RECORDER, stacks.EMULATOR, stacks.LOOPBACK}
+# The nodes inside a process that runs several (no name remap).
+NODES_OF = {stacks.LOOPBACK: {'bridge_node', 'module_emulator'}}
 
 
 def test_command_line_is_ros2_run_with_files_then_overrides(tmp_path):
@@ -62,13 +65,15 @@ def test_both_stacks_share_gait_and_monitor_files():
 
 
 def test_every_parameter_file_is_used_and_names_its_node():
-    used = {name: spec for spec in ALL_SPECS for name in spec.parameter_files}
+    used = {(name, spec) for spec in ALL_SPECS for name in spec.parameter_files}
     on_disk = {path.name for path in CONFIG_SOURCE.glob('*.yaml')}
-    assert on_disk == set(used), 'config/ and stacks.py disagree'
-    for name, spec in used.items():
+    assert on_disk == {name for name, _ in used}, 'config/ and stacks.py disagree'
+    for name, spec in used:
         content = yaml.safe_load((CONFIG_SOURCE / name).read_text())
-        assert list(content) == [spec.name], f'{name}: top-level key must be the node name'
-        assert isinstance(content[spec.name]['ros__parameters'], dict), name
+        nodes = NODES_OF.get(spec, {spec.name})
+        assert set(content) <= nodes, f'{name}: top-level keys must be node names of {spec}'
+        for node in content:
+            assert isinstance(content[node]['ros__parameters'], dict), name
 
 
 def test_parameter_files_installed():
@@ -82,6 +87,14 @@ def test_can_argument_defaults_are_the_bridge_file_defaults():
     bridge = yaml.safe_load((CONFIG_SOURCE / 'bridge.yaml').read_text())
     parameters = bridge['bridge_node']['ros__parameters']
     for argument in stacks.launch_arguments('hardware'):
-        if argument.node is not None:
-            assert argument.node == stacks.BRIDGE
+        if argument.nodes:
+            assert stacks.BRIDGE in argument.nodes
             assert str(parameters[argument.name]) == argument.default, argument.name
+
+
+def test_sim_argument_defaults_are_the_file_defaults():
+    files = {spec: yaml.safe_load((CONFIG_SOURCE / spec.parameter_files[0]).read_text())
+             [spec.name]['ros__parameters'] for spec in (stacks.SIM, stacks.ENERGY_MONITOR)}
+    for argument in stacks.launch_arguments('sim'):
+        for spec in argument.nodes:
+            assert str(files[spec][argument.name]) == argument.default, (spec, argument.name)

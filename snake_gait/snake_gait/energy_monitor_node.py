@@ -1,7 +1,10 @@
 """``ros2 run snake_gait energy_monitor``: live mechanical energy figures of the snake.
 
 Subscribes ``/joint_states`` (sensor_msgs/JointState: effort = joint torque)
-and, when something publishes it, ``/odom`` (nav_msgs/Odometry, the COM); the
+and the gait's ``/joint_trajectory_controller/joint_trajectory`` (the reference
+for the tracking error, :mod:`snake_gait.core.tracking`) and, when something
+publishes it, ``/odom`` (nav_msgs/Odometry, REP-105: the pose of
+``base_link``, from which and the joint angles the COM and body heading follow); the
 same code runs against the simulator and the hardware bridge. The figures are
 :class:`snake_gait.core.energy.RollingEnergyMonitor`'s over the last
 ``window_s`` seconds of message stamps, averaged over whole gait periods
@@ -10,7 +13,8 @@ same code runs against the simulator and the hardware bridge. The figures are
 Publishes, at ``publish_rate_hz`` (wall):
   ``~/<figure>`` std_msgs/Float64, one topic per figure in :data:`FIGURE_TOPICS`
       (power_in W, power_in_peak W, work_positive J, work_negative J, speed m/s,
-      heading_rate rad/s, cost_of_transport, tow_efficiency, period_s s), plus
+      heading_rate rad/s, cost_of_transport, tow_efficiency, period_s s, arc_speed
+      m/s, turning_radius m; definitions in snake_energy.core.figures), plus
       ``~/energy_total`` J, the input work since the monitor started;
   ``~/power_per_joint`` std_msgs/Float64MultiArray, W, tail to head;
   ``/diagnostics`` one status 'snake_gait: energy_monitor' with every figure;
@@ -19,6 +23,7 @@ NaN means "not available" (no odometry, no period yet, no c_t).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 
@@ -30,13 +35,15 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from snake_description import interface
 from snake_description.description import load_description
+from snake_description.node_runner import run_node
 
 from . import conversions
 from .core.energy import EnergyFigures, RollingEnergyMonitor
-from .node_main import run_node
+from .core.tracking import TrackingWindow, tracking_percent
 
 DIAGNOSTIC_NAME = 'snake_gait: energy_monitor'
 FEEDBACK_DEPTH = 200
@@ -73,7 +80,8 @@ class EnergyMonitorNode(Node):
         c_t = values['c_t'] or robot.surface(values['surface'] or None).c_t
         self.monitor = RollingEnergyMonitor(
             values['window_s'], period_s=values['period_s'] or None,
-            total_mass=values['total_mass'] or robot.total_mass, c_t=c_t)
+            total_mass=values['total_mass'] or robot.total_mass, c_t=c_t,
+            link_length=robot.link.length, gravity=robot.gravity)
         _positive('publish_rate_hz', values['publish_rate_hz'])
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -93,6 +101,13 @@ class EnergyMonitorNode(Node):
         self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_joint_state,
                                  feedback)
         self.create_subscription(Odometry, interface.ODOM_TOPIC, self._on_odom, feedback)
+        # The gait's reference, for the tracking error: reliable as the gait publishes it
+        # (a lost message would leave a gap in the reference).
+        self.tracking = TrackingWindow(self.monitor.window_s)
+        self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC,
+                                 self._on_trajectory, QoSProfile(
+                                     depth=FEEDBACK_DEPTH,
+                                     reliability=ReliabilityPolicy.RELIABLE))
         self.create_timer(1.0 / values['publish_rate_hz'], self._publish_figures)
         self.get_logger().info(
             f'energy_monitor: window {self.monitor.window_s:g} s, period '
@@ -126,15 +141,29 @@ class EnergyMonitorNode(Node):
             self.get_logger().warn(f'joint state without all of {self._joint_names} or '
                                    'without efforts: ignored', throttle_duration_sec=5.0)
             return
-        self.monitor.push_joint_state(self._seconds(msg.header.stamp), *sample)
+        t = self._seconds(msg.header.stamp)
+        self.monitor.push_joint_state(t, *sample)
+        self.tracking.push_joint_state(t, sample[0])
         self._instant_pub.publish(Float64(data=self.monitor.latest_power))
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        """Keep the reference on the joint states' time axis (s since their first stamp)."""
+        if self._epoch_ns is None:
+            return                       # no joint state yet: nothing to compare with
+        order = [list(msg.joint_names).index(name) for name in self._joint_names
+                 if name in msg.joint_names]
+        if len(order) != len(self._joint_names) or not msg.points:
+            return
+        times, positions, _ = conversions.trajectory_to_arrays(msg)
+        ns = Time.from_msg(msg.header.stamp).nanoseconds or self.get_clock().now().nanoseconds
+        self.tracking.push_reference((ns - self._epoch_ns) * 1e-9, times, positions[:, order])
 
     def _on_odom(self, msg: Odometry) -> None:
         x, y, heading = conversions.odometry_planar_pose(msg)
         self.monitor.push_odom(self._seconds(msg.header.stamp), x, y, heading)
 
     def _publish_figures(self) -> None:
-        figures = self.monitor.figures()
+        figures = self._with_tracking(self.monitor.figures())
         for name, publisher in self._figure_pubs.items():
             publisher.publish(Float64(data=float(getattr(figures, name))))
         self._energy_pub.publish(Float64(data=self.monitor.work_total))
@@ -142,6 +171,15 @@ class EnergyMonitorNode(Node):
         self._diagnostics_pub.publish(conversions.status_to_diagnostics(
             DIAGNOSTIC_NAME, 'energy', _level(figures), _summary(figures),
             _diagnostic_values(figures, self.monitor), self.get_clock().now().to_msg()))
+
+
+    def _with_tracking(self, figures: EnergyFigures) -> EnergyFigures:
+        """The figures with the tracking error over their window (NaN without a reference)."""
+        if not figures.duration_s > 0:
+            return figures
+        rms, amplitude = self.tracking.error(figures.window_start_s, figures.window_end_s)
+        return dataclasses.replace(figures, tracking_error_rms=rms,
+                                   tracking_error_percent=tracking_percent(rms, amplitude))
 
 
 def _diagnostic_values(figures: EnergyFigures, monitor: RollingEnergyMonitor) -> dict:
@@ -180,7 +218,7 @@ def _positive(name: str, value: float) -> None:
 
 
 def main(args=None):
-    return run_node(EnergyMonitorNode, 'energy_monitor', args)
+    return run_node(EnergyMonitorNode, program='energy_monitor', args=args)
 
 
 if __name__ == '__main__':

@@ -21,12 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
@@ -34,6 +33,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from snake_description import interface
 from snake_description.description import load_description
+from snake_description.node_runner import run_node
 
 from . import conversions
 from .core import PAPER_EFFICIENT_GAIT, GaitGenerator, LinearSteering, SerpenoidParams
@@ -80,6 +80,11 @@ _DESCRIPTIONS = {
     'target_speed': 'm/s, efficient mode: forward speed when no fresh /cmd_vel',
     'surface': 'efficient mode: surface name from the description (its C_T/C_N)',
 }
+
+
+# s, at most one '/cmd_vel ignored' warning per call site this often: a publisher of
+# non-finite commands repeats at its rate.
+CMD_VEL_WARN_PERIOD_S = 1.0
 
 
 class GaitNode(Node):
@@ -219,7 +224,8 @@ class GaitNode(Node):
             try:
                 saturated = self._set_efficient_target(speed, yaw_rate)
             except ValueError as error:
-                self.get_logger().warn(f'/cmd_vel ignored: {error}')
+                self.get_logger().warning(f'/cmd_vel ignored: {error}',
+                                          throttle_duration_sec=CMD_VEL_WARN_PERIOD_S)
                 return
             self._cmd_vel_saturated = saturated
             self._cmd_vel_stamp = self._now_s()
@@ -227,7 +233,8 @@ class GaitNode(Node):
         try:
             omega, gamma, saturated = self.steering.command(speed, yaw_rate)
         except ValueError as error:
-            self.get_logger().warn(f'/cmd_vel ignored: {error}')
+            self.get_logger().warning(f'/cmd_vel ignored: {error}',
+                                      throttle_duration_sec=CMD_VEL_WARN_PERIOD_S)
             return
         if saturated and not self._cmd_vel_saturated:
             self.get_logger().warn(f'/cmd_vel ({speed:g} m/s, {yaw_rate:g} rad/s) saturated: '
@@ -286,19 +293,9 @@ class GaitNode(Node):
             }, self.get_clock().now().to_msg()))
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = GaitNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(GaitNode, program='gait_node', args=args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -14,9 +14,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from snake_description import interface
 from snake_description.description import load_description
+from snake_description.node_runner import run_node
 
 from . import conversions, parameters
 from .core import protocol as proto
+from .core.canbus import BusOpenError
 from .core.emulator import (
     BODY_MODELS,
     DEFAULT_PHYSICS_RATE_HZ,
@@ -26,7 +28,7 @@ from .core.emulator import (
     make_body,
 )
 from .parameters import ParameterSpec, node_ids
-from .runtime import CoreNode, run
+from .runtime import CoreNode
 
 _FAULT_CODES = ', '.join(c.name for c in proto.FaultCode if c is not proto.FaultCode.NONE)
 EMULATOR_PARAMETERS = [
@@ -135,7 +137,8 @@ class EmulatorNode(CoreNode):
 
 
 def main(args=None) -> int:
-    return run(EmulatorNode, args=args)
+    return run_node(EmulatorNode, program='module_emulator', args=args,
+                    start_failures=(BusOpenError,))
 
 
 if __name__ == '__main__':

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from rclpy.parameter import Parameter
 
+from snake_description.node_runner import run_node
+
 from .bridge_node import BridgeNode
+from .core.canbus import BusOpenError
 from .emulator_node import EmulatorNode
-from .runtime import run
 
 LOOPBACK_CHANNEL = 'snake_loopback'
 
@@ -18,8 +20,9 @@ LOOPBACK_CHANNEL = 'snake_loopback'
 def main(args=None) -> int:
     forced = [Parameter('interface', value='virtual'), Parameter('channel', value=LOOPBACK_CHANNEL)]
     # The emulator first, so that it hears the bridge's first heartbeat.
-    return run(lambda: EmulatorNode(parameter_overrides=forced),
-               lambda: BridgeNode(parameter_overrides=forced), args=args)
+    return run_node(lambda: EmulatorNode(parameter_overrides=forced),
+                    lambda: BridgeNode(parameter_overrides=forced),
+                    program='bridge_loopback', args=args, start_failures=(BusOpenError,))
 
 
 if __name__ == '__main__':

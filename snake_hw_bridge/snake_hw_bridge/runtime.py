@@ -1,50 +1,12 @@
-"""What the executables share: ``main()`` (init, build, spin, clean shutdown), event logging."""
+"""What the bridge's nodes share: the core adapter and its event logging.
+
+Their ``main()`` is :func:`snake_description.node_runner.run_node`, every node's.
+"""
 from __future__ import annotations
 
-import sys
-
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from .core.canbus import BusOpenError
 from .core.diagnostics import Level
-
-
-def run(*node_factories, args=None) -> int:
-    """Spin the nodes the factories build (one executor, one thread) until Ctrl-C.
-
-    A bad parameter or a bus that cannot be opened ends the process with exit
-    code 1 and the reason on stderr; Ctrl-C, SIGTERM and external shutdown exit with 0.
-    """
-    rclpy.init(args=args)
-    nodes = []
-    try:
-        try:
-            for factory in node_factories:
-                nodes.append(factory())
-        except (BusOpenError, ValueError, TypeError) as exc:
-            print(f'{sys.argv[0].rsplit("/", 1)[-1]}: {exc}', file=sys.stderr, flush=True)
-            return 1
-        executor = SingleThreadedExecutor()
-        for node in nodes:
-            executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # SIGTERM shuts the context down under a running callback, whose publish then
-        # fails: that is a normal stop, anything else is not.
-        if rclpy.ok():
-            raise
-    finally:
-        for node in reversed(nodes):
-            try:
-                node.destroy_node()
-            except KeyboardInterrupt:    # a second Ctrl-C while shutting down
-                pass
-        rclpy.try_shutdown()
-    return 0
 
 
 def log_events(logger, events) -> None:

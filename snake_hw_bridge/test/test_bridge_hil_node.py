@@ -24,7 +24,7 @@ DESCRIPTION = load_description()
 def test_bad_body_configuration_exits_with_the_reason(launch_node, params, reason):
     process = launch_node('snake_hw_bridge', 'module_emulator',
                           params={'interface': 'virtual', **params})
-    assert process.wait_exit(20.0) == 1, process.output()
+    assert process.wait_exit(20.0) == 2, process.output()   # a bad parameter
     assert reason in process.output() and 'Traceback' not in process.output()
 
 

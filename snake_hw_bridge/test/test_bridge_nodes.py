@@ -64,21 +64,23 @@ def test_bridge_node_alone_reports_stale_modules_and_stops_cleanly(launch_node, 
     assert 'Traceback' not in bridge.output()
 
 
-@pytest.mark.parametrize('executable, params, reason', [
-    ('bridge_node', {'interface': 'bogus'}, 'interface must be one of socketcan, virtual'),
+# A bad parameter exits 2, a bus that cannot be opened 1 (snake_description.node_runner).
+@pytest.mark.parametrize('executable, params, reason, code', [
+    ('bridge_node', {'interface': 'bogus'}, 'interface must be one of socketcan, virtual', 2),
     ('bridge_node', {'interface': 'socketcan', 'channel': 'nosuchcan7'},
-     "cannot open socketcan channel 'nosuchcan7'"),
+     "cannot open socketcan channel 'nosuchcan7'", 1),
     ('bridge_node', {'interface': 'virtual', 'command_timeout_s': 3.0, 'disable_timeout_s': 2.0},
-     'disable_timeout_s'),
+     'disable_timeout_s', 2),
     ('module_emulator', {'interface': 'virtual', 'fault_code': 'MELTED'},
-     'fault_code must be one of'),
-    ('module_emulator', {'interface': 'virtual', 'silent_modules': [42]}, 'unknown node ids [42]'),
+     'fault_code must be one of', 2),
+    ('module_emulator', {'interface': 'virtual', 'silent_modules': [42]}, 'unknown node ids [42]',
+     2),
     ('module_emulator', {'interface': 'virtual', 'delayed_modules': ['x']},
-     'delayed_modules must be a list of CAN node ids'),
+     'delayed_modules must be a list of CAN node ids', 2),
 ], ids=['interface', 'missing-channel', 'timeouts', 'fault-code', 'fault-node', 'fault-type'])
-def test_bad_configuration_exits_with_the_reason(launch_node, executable, params, reason):
+def test_bad_configuration_exits_with_the_reason(launch_node, executable, params, reason, code):
     process = launch_node('snake_hw_bridge', executable, params=params)
-    assert process.wait_exit(20.0) == 1, process.output()
+    assert process.wait_exit(20.0) == code, process.output()
     assert reason in process.output() and 'Traceback' not in process.output()
 
 

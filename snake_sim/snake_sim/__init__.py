@@ -1,1 +1,5 @@
 """Snake dynamics simulator."""
+from snake_description.node_runner import catch_stop_signals_early
+
+# First code an executable of this package runs: a Ctrl-C while it imports is a stop.
+catch_stop_signals_early('sim_node', 'record')

@@ -20,10 +20,9 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from snake_description import interface
-from snake_gait.conversions import status_to_diagnostics, trajectory_to_arrays
+from snake_gait.conversions import duration_to_seconds, status_to_diagnostics
 
 from .core.stepper import SnakeState
-from .core.trajectory_buffer import TrajectoryError
 
 MARKER_HEIGHT_M = 0.04
 LINK_COLOR = ColorRGBA(r=0.1, g=0.6, b=0.2, a=1.0)
@@ -63,16 +62,15 @@ def stamp_to_ns(stamp: Time) -> int:
 
 
 def trajectory_arrays(msg: JointTrajectory):
-    """(joint names, time_from_start s (P,), positions rad (P, m), velocities rad/s or NaN).
+    """(joint names, time_from_start s (P,), position rows rad, velocity rows rad/s).
 
-    Raises TrajectoryError for ragged points, so a bad message gets a clear reason.
+    Rows keep their lengths as sent (an empty velocity row: not given), so the
+    buffer's validation (the bridge's rule) can reject a wrong-length or non-finite
+    point with its reason.
     """
-    widths = {len(p.positions) for p in msg.points}
-    velocity_widths = {len(p.velocities) for p in msg.points} - {0}
-    if len(widths) > 1 or not velocity_widths <= widths:
-        raise TrajectoryError(f'points have different lengths: positions {sorted(widths)}, '
-                              f'velocities {sorted(velocity_widths)}')
-    times, positions, velocities = trajectory_to_arrays(msg)
+    times = [duration_to_seconds(p.time_from_start) for p in msg.points]
+    positions = [list(p.positions) for p in msg.points]
+    velocities = [list(p.velocities) for p in msg.points]
     return list(msg.joint_names), times, positions, velocities
 
 
@@ -85,20 +83,24 @@ def joint_state(state: SnakeState, joint_names, stamp: Time) -> JointState:
 
 
 def odometry(state: SnakeState, stamp: Time) -> Odometry:
-    """COM pose in ``odom`` (heading = mean link heading) and twist in ``base_link``.
+    """REP-105 ``odom -> base_link``: the pose of the URDF's root link in ``odom``.
 
-    REP-105/nav_msgs: the twist is expressed in the child frame, here the
-    body frame at the COM rotated by the mean heading.
+    ``base_link`` is link 1's tail tip with link 1's yaw (as in the URDF), so the
+    pose with the URDF and the joint states places every link; the COM and the body
+    heading follow from them (``snake_energy.core.body_com_and_heading``), as they
+    do from a motion-capture pose of the base link on the robot. The twist is that
+    frame's, expressed in the child frame (nav_msgs/Odometry): m/s and rad/s.
     """
     msg = Odometry(header=_header(stamp, interface.ODOM_FRAME),
                    child_frame_id=interface.BASE_FRAME)
-    msg.pose.pose.position.x, msg.pose.pose.position.y = (float(v) for v in state.com_position)
-    msg.pose.pose.orientation = yaw_quaternion(state.heading)
-    c, s = math.cos(state.heading), math.sin(state.heading)
-    vx, vy = (float(v) for v in state.com_velocity)
+    x, y, yaw = (float(v) for v in state.base_pose)
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation = yaw_quaternion(yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
+    vx, vy, yaw_rate = (float(v) for v in state.base_velocity)
     msg.twist.twist.linear.x = c * vx + s * vy
     msg.twist.twist.linear.y = -s * vx + c * vy
-    msg.twist.twist.angular.z = float(state.heading_rate)
+    msg.twist.twist.angular.z = yaw_rate
     return msg
 
 

@@ -1,19 +1,25 @@
 """``ros2 run snake_sim record``: record topics to a rosbag2 bag with rosbags.
 
     record --output DIR [--topics T ...] [--storage mcap|sqlite3] [--duration S]
+    record --recover BAG
 
 Works where rosbag2 is not installed (pip-only machines): subscriptions are
 raw (``raw=True``), so every message is stored as the CDR bytes it arrived as,
 stamped with its **receive time** (rmw ``received_timestamp``, ns since the
-epoch, system clock), as ``ros2 bag record`` does.  Topics are looked up in the
-ROS graph at start-up and every 0.2 s afterwards, so a publisher that comes up
+epoch, system clock), as ``ros2 bag record`` does; with ``use_sim_time`` the
+receive time on the node clock (``/clock``), as ``ros2 bag record --use-sim-time``.
+Topics are looked up in the ROS graph at start-up and every 0.2 s afterwards, so a publisher that comes up
 late is still recorded; each topic is subscribed with QoS matched to its
 publishers (see :func:`snake_sim.bags.recording_qos`).
 
 SIGINT and SIGTERM stop the recording cleanly: messages already delivered keep
 arriving for a short drain (0.25 s) and are written, then the storage is
 finished and ``metadata.yaml`` written, then one summary line is printed and
-the exit code is 0.  Only SIGKILL leaves a bag without metadata.
+the exit code is 0.  SIGKILL (or a crash, a power cut) leaves a bag without
+metadata.yaml, but what was written is on the disk at most ``FLUSH_PERIOD_S``
+(+ one ``FLUSH_CHECK_PERIOD_S``) after it arrived: MCAP chunks with CRCs, sqlite3
+commits (:class:`snake_sim.bags.BagWriter`).  ``report`` reads such a bag as it
+is; ``record --recover BAG`` repairs it in place (``ros2 bag reindex`` for ours).
 """
 from __future__ import annotations
 
@@ -21,20 +27,20 @@ import argparse
 import functools
 import importlib
 import math
-import signal
 import sys
 import time
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from snake_description import interface
+from snake_description.node_runner import run_node
 
 from .bags import STORAGES, BagError, BagWriter, make_qos, recording_qos, subscription_matches
+from .bags.recover import recover_bag
+from .bags.writer import FLUSH_PERIOD_S
 from .cli_types import absolute_topic, positive_number
 
 # The stack's topics and the energy monitor's figures (snake_description.interface).
@@ -47,6 +53,10 @@ GRAPH_POLL_PERIOD_S = 0.2
 DRAIN_S = 0.25
 # Deep enough for 1 kHz bursts while the Python callback is busy writing.
 SUBSCRIPTION_DEPTH = 200
+# The bag is flushed when its oldest unflushed message is FLUSH_PERIOD_S (0.5 s) old,
+# checked at every message and by a timer this often: a quiet topic's last messages
+# reach the disk within 0.6 s too.
+FLUSH_CHECK_PERIOD_S = 0.1
 
 
 def message_class(msgtype: str):
@@ -75,7 +85,11 @@ class Recorder(Node):
         self._bag = bag
         self.pending = list(dict.fromkeys(topics))
         self._recording = {}   # topic -> [subscription, message class, (reliability, durability)]
-        self.create_timer(GRAPH_POLL_PERIOD_S, self.poll_graph)
+        # The graph is polled on the steady clock, /clock or not.
+        self.create_timer(GRAPH_POLL_PERIOD_S, self.poll_graph,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(FLUSH_CHECK_PERIOD_S, bag.flush_if_due,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def poll_graph(self):
         """Subscribe to pending topics that now have a publisher; re-subscribe where a
@@ -122,32 +136,48 @@ class Recorder(Node):
               + (']' if what.startswith('recording') else f' for {topic}'), flush=True)
 
     def _store(self, topic, data, message_info):
-        stamp_ns = message_info.get('received_timestamp') or time.time_ns()
+        clock = self.get_clock()
+        if clock.ros_time_is_active:     # use_sim_time: the receive time on /clock
+            stamp_ns = clock.now().nanoseconds
+        else:
+            stamp_ns = message_info.get('received_timestamp') or time.time_ns()
         self._bag.write(topic, stamp_ns, data)
-
-
-class _StopRequest:
-    """Set by SIGINT/SIGTERM; the spin loop polls it."""
-
-    def __init__(self):
-        self.signal_name = None
-
-    def __call__(self, signum, _frame):
-        self.signal_name = self.signal_name or signal.Signals(signum).name
 
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(
         prog='record', description='Record ROS topics to a rosbag2 bag (rosbags library).')
-    parser.add_argument('--output', '-o', required=True,
-                        help='bag directory to create (must not exist)')
+    parser.add_argument('--output', '-o', default=None,
+                        help='bag directory to create (must not exist); required unless --recover')
     parser.add_argument('--topics', nargs='+', type=absolute_topic, default=list(DEFAULT_TOPICS),
                         metavar='TOPIC', help='absolute topic names (default: %(default)s)')
     parser.add_argument('--storage', choices=sorted(STORAGES), default='mcap',
                         help='storage plugin (default: %(default)s)')
     parser.add_argument('--duration', type=positive_number, default=None, metavar='S',
                         help='stop after S seconds (default: until SIGINT/SIGTERM)')
-    return parser.parse_args(argv)
+    parser.add_argument('--recover', default=None, metavar='BAG',
+                        help='repair the bag directory BAG left by a recorder that was killed '
+                             '(no metadata.yaml): keep every complete chunk, write the metadata, '
+                             'keep the original storage file as <file>.orig; then exit')
+    options = parser.parse_args(argv)
+    if options.recover is None and options.output is None:
+        parser.error('the following arguments are required: --output/-o')
+    return options
+
+
+def recover_command(bag: str) -> int:
+    """``record --recover BAG``: one line saying what was recovered; exit 0, or 2 on error."""
+    try:
+        recovery = recover_bag(bag)
+    except BagError as err:
+        print(f'record: error: {err}', file=sys.stderr)
+        return 2
+    if recovery is None:
+        print(f'record: {bag} is complete (metadata.yaml present): nothing to recover')
+    else:
+        print(f'record: {bag}: {recovery.summary()}; original kept as '
+              f'{recovery.source.name}.orig', flush=True)
+    return 0
 
 
 def summary_line(bag: BagWriter, elapsed_s: float, not_seen) -> str:
@@ -160,42 +190,38 @@ def summary_line(bag: BagWriter, elapsed_s: float, not_seen) -> str:
 def main(args=None):
     argv = sys.argv if args is None else ['record', *args]
     options = parse_args(remove_ros_args(argv)[1:])
+    if options.recover is not None:
+        return recover_command(options.recover)
     try:
-        bag = BagWriter(options.output, options.storage)
+        bag = BagWriter(options.output, options.storage, flush_period_s=FLUSH_PERIOD_S)
         bag.open()
     except BagError as err:
         print(f'record: error: {err}', file=sys.stderr)
         return 2
 
-    stop = _StopRequest()
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
     started = time.monotonic()
     deadline = math.inf if options.duration is None else started + options.duration
-    node = None
-    try:
-        # Our handlers, not rclpy's: rclpy's would shut the context down at
-        # once and drop the messages still in transit.
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    recorders = []
+
+    def make_recorder() -> Recorder:
         node = Recorder(bag, tuple(options.topics))
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        recorders.append(node)
         print(f'record: recording to {bag.path} ({bag.storage}); waiting for '
               f'{", ".join(node.pending) or "nothing"}', flush=True)
         node.poll_graph()
-        while stop.signal_name is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        drain_end = time.monotonic() + DRAIN_S
-        while time.monotonic() < drain_end:
-            executor.spin_once(timeout_sec=0.05)
-        not_seen = node.pending
+        return node
+
+    try:
+        # run_node's handlers only request the stop, then DRAIN_S of messages in
+        # transit are still written (rclpy's would shut the context down at once).
+        code = run_node(make_recorder, program='record', args=argv,
+                        until=lambda: time.monotonic() >= deadline, drain_s=DRAIN_S)
     finally:
         bag.close()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    print(summary_line(bag, time.monotonic() - started, not_seen), flush=True)
-    return 0
+    if code == 0:
+        not_seen = recorders[0].pending if recorders else list(options.topics)
+        print(summary_line(bag, time.monotonic() - started, not_seen), flush=True)
+    return code
 
 
 if __name__ == '__main__':

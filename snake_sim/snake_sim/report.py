@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
 
 from .bags import BagError
 from .bags.report import analyse, default_output_dir, write_report
@@ -65,10 +67,26 @@ def format_table(data: dict) -> str:
     return '\n'.join(lines)
 
 
+def check_output(output) -> None:
+    """Raise BagError if the output directory could not be made or written; creates
+    nothing (bad input writes nothing), so it runs before the work."""
+    path = Path(output)
+    if path.exists() and not path.is_dir():
+        raise BagError(f'--output {output}: exists and is not a directory')
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise BagError(f'--output {output}: cannot create it: {existing} is not a directory')
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise BagError(f'--output {output}: {existing} is not writable')
+
+
 def main(args=None):
     options = parse_args(sys.argv[1:] if args is None else args)
     output = options.output or default_output_dir(options.bag)
     try:
+        check_output(output)
         report, series = analyse(options.bag, total_mass=options.total_mass, c_t=options.c_t,
                                  align_clocks=options.align_clocks)
         files = write_report(report, series, output)

@@ -25,6 +25,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock as RclClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -35,7 +37,7 @@ from visualization_msgs.msg import MarkerArray
 
 from snake_description import interface
 from snake_description.description import load_description
-from snake_gait.node_main import run_node
+from snake_description.node_runner import run_node
 
 from . import conversions
 from .core.energy_ledger import EnergyLedger
@@ -64,6 +66,8 @@ _PARAMETER_HELP = {
     'real_time_factor': 'simulated s per wall s (> 0)',
     'publish_clock': 'publish /clock and stamp with sim time from 0; read-only',
     'command_timeout_s': 's without a trajectory before the pose is held',
+    'input_wait_s': 's (wall), with /clock: wait this long for the next trajectory at the end '
+                    'of the last one, sim time standing still; 0 = never',
 }
 
 
@@ -84,10 +88,18 @@ class SimNode(Node):
         self.stepper = self.settings.stepper(self.robot)
         self.buffer = TrajectoryBuffer(self.robot.joint_names,
                                        timeout_s=self.settings.command_timeout_s,
-                                       position_limit=self.robot.limits.position)
+                                       position_limit=self.robot.limits.position,
+                                       velocity_limit=self.robot.limits.velocity)
         self.pacer = RealTimePacer(self.settings.dt, self.settings.real_time_factor)
         self.ledger = EnergyLedger()
         self.sim_clock = conversions.SimClock()   # wall mode: anchored at the first tick
+        self._first_tick = True
+        self._waiting_since: float | None = None   # monotonic s, waiting for input at this end
+        self._waited_end_s: float | None = None    # the trajectory end waited for (once each)
+        self._stale_checked_s: float | None = None  # the staleness time cut at (once each)
+        self.input_waits = 0                       # waits begun
+        self.input_wait_total_s = 0.0              # wall s spent waiting
+        self._diagnostics_sim_time: float | None = None   # sim s of the last status sent
         self._steps = 0          # physics steps since reset; sim time = steps * dt
         self._resets = 0         # divergences recovered by a reset
         self._last_error = ''
@@ -112,10 +124,18 @@ class SimNode(Node):
                                  self._on_trajectory, reliable)
         self.create_service(Trigger, interface.EMERGENCY_STOP_SERVICE, self._on_emergency_stop)
         self.create_service(SetBool, interface.ENABLE_SERVICE, self._on_enable)
-        self.create_timer(1.0 / self.settings.publish_rate_hz, self._on_tick)
-        self.create_timer(1.0 / self.settings.diagnostics_rate_hz, self._publish_diagnostics)
+        # The pacing timers run on the steady clock: on use_sim_time this node's
+        # clock is the /clock it publishes itself, which only the tick advances.
+        steady = self._steady_clock = RclClock(clock_type=ClockType.STEADY_TIME)
+        if self.get_parameter('use_sim_time').value and not self.settings.publish_clock:
+            raise ValueError('use_sim_time needs publish_clock:=true (this node makes the '
+                             '/clock)')
+        self.create_timer(1.0 / self.settings.publish_rate_hz, self._on_tick, clock=steady)
+        self.create_timer(1.0 / self.settings.diagnostics_rate_hz, self._publish_diagnostics,
+                          clock=steady)
         if self.settings.markers_rate_hz > 0:
-            self.create_timer(1.0 / self.settings.markers_rate_hz, self._publish_markers)
+            self.create_timer(1.0 / self.settings.markers_rate_hz, self._publish_markers,
+                              clock=steady)
         surface = self.surface = self.settings.ground(self.robot)
         self.get_logger().info(
             f'sim_node: {self.robot.n_links} links x {self.robot.link.length:g} m x '
@@ -185,12 +205,13 @@ class SimNode(Node):
 
     # -- physics ----------------------------------------------------------
     def _on_tick(self) -> None:
-        anchor, now = self.pacer.anchor, time.monotonic()
-        due = self.pacer.steps_due(now, self.sim_time)
-        if self.pacer.anchor != anchor and not self.settings.publish_clock:
-            wall_s, sim_s = self.pacer.anchor
-            wall_ns = self.get_clock().now().nanoseconds - int((now - wall_s) * 1e9)
-            self.sim_clock.anchor(wall_ns, sim_s)
+        now = time.monotonic()
+        if self._first_tick and not self.settings.publish_clock:
+            # Without /clock the stamps are on the wall clock from the first tick on,
+            # never re-anchored: a machine too slow for real time stamps late (use /clock).
+            self.sim_clock.anchor(self.get_clock().now().nanoseconds, self.sim_time)
+        self._first_tick = False
+        due = self._steps_with_input(self.pacer.steps_due(now, self.sim_time), now)
         started = time.perf_counter()
         per_publish = self.settings.steps_per_publish
         while due > 0:
@@ -201,9 +222,58 @@ class SimNode(Node):
                 self._publish_state()
         self.pacer.record(time.monotonic(), self.sim_time, time.perf_counter() - started)
 
+    def _steps_with_input(self, due: int, now: float) -> int:
+        """``due`` cut at the end of the buffered trajectory, with /clock: the sim waits
+        (up to ``input_wait_s`` wall s, once per trajectory end) for the next one rather
+        than run past it, so a gait late on a busy machine leaves the physics as it is."""
+        due = self._steps_before_stale(due)
+        end_s = self._reference_end_s()
+        covered = due
+        if end_s is not None and self.settings.publish_clock and self.settings.input_wait_s > 0 \
+                and end_s != self._waited_end_s:
+            # steps that end at or before the last point (each samples its reference at
+            # its end: _advance)
+            covered = int(np.floor(end_s / self.settings.dt + 1e-6)) - self._steps
+        if covered > 0 or due == 0:
+            if self._waiting_since is not None:
+                self.input_wait_total_s += now - self._waiting_since
+                self._waiting_since = None
+            return min(due, covered)
+        if self._waiting_since is None:
+            self._waiting_since = now
+            self.input_waits += 1
+        if now - self._waiting_since < self.settings.input_wait_s:
+            return 0
+        self.input_wait_total_s += now - self._waiting_since
+        self._waiting_since, self._waited_end_s = None, end_s   # the input really ended
+        return due
+
+    def _steps_before_stale(self, due: int) -> int:
+        """With /clock: ``due`` cut where the trajectory would go stale, once per
+        trajectory received. A tick that catches up on many steps would otherwise run past
+        the command timeout before this node's executor has taken the trajectory already
+        waiting for it (seen starved: a one-step hold, dq_ref = 0, a -30 W torque spike);
+        the next tick runs on if none came, and the sim holds as the timeout says."""
+        stale_s = self.buffer.stale_after_s
+        if not self.settings.publish_clock or stale_s is None or stale_s == self._stale_checked_s:
+            return due
+        fresh_steps = int(np.floor(stale_s / self.settings.dt + 1e-6)) - self._steps
+        if due > fresh_steps:
+            self._stale_checked_s = stale_s
+            return max(fresh_steps, 0)
+        return due
+
+    def _reference_end_s(self) -> float | None:
+        """Sim s of the last buffered trajectory point, None when not following one."""
+        end_s = self.buffer.end_s
+        if end_s is None or not self.buffer.enabled or self.buffer.status is ReferenceStatus.ESTOP:
+            return None
+        return end_s
+
     def _advance(self, steps: int) -> None:
-        """Run ``steps`` physics steps, each with the reference sampled at its start."""
-        times = (self._steps + np.arange(steps)) * self.settings.dt
+        """Run ``steps`` physics steps, each tracking the reference sampled at its end
+        (the stepper takes the previous step's as its start)."""
+        times = (self._steps + 1 + np.arange(steps)) * self.settings.dt
         reference = self.buffer.sample(times, self._state.joint_positions)
         try:
             self.stepper.step_many(reference.q, reference.dq)
@@ -212,6 +282,7 @@ class SimNode(Node):
             self._last_error = str(error)
             self.get_logger().error(f'{error}; resetting to the straight pose')
             self.stepper.reset()
+            self.buffer.forget_reference()
         self._steps += steps
 
     def _publish_state(self) -> None:
@@ -231,6 +302,9 @@ class SimNode(Node):
             self.sim_clock.stamp(self.sim_time)))
 
     def _publish_diagnostics(self) -> None:
+        if self.sim_time == self._diagnostics_sim_time:
+            return    # waiting for input: one stamp, one status (a repeat reads as a restart)
+        self._diagnostics_sim_time = self.sim_time
         status = self.buffer.status
         rtf = self.pacer.measured_real_time_factor
         slow = rtf < RTF_WARN_FRACTION * self.settings.real_time_factor
@@ -254,12 +328,16 @@ class SimNode(Node):
                 'c_t': self.surface.c_t, 'c_n': self.surface.c_n,
                 'total_mass': self.robot.total_mass,
                 'overruns': self.pacer.overruns,
-                'forgiven_s': self.pacer.forgiven_s,
+                'behind_target_s': self.pacer.behind_target_s,
+                'input_waits': self.input_waits,
+                'input_wait_total_s': self.input_wait_total_s + (
+                    time.monotonic() - self._waiting_since if self._waiting_since else 0.0),
                 'trajectories_accepted': self.buffer.accepted,
                 'trajectories_rejected': self.buffer.rejected,
                 'last_rejection': self.buffer.last_error,
                 'stale_events': self.buffer.stale_events,
                 'clipped_points': self.buffer.clipped_points,
+                'limited_samples': self.buffer.limited_samples,
                 'resets': self._resets,
                 'power_in_W': self._state.power_in,
                 'power_loss_W': self._state.power_loss,
@@ -272,7 +350,7 @@ class SimNode(Node):
 
 
 def main(args=None):
-    return run_node(SimNode, 'sim_node', args)
+    return run_node(SimNode, program='sim_node', args=args)
 
 
 if __name__ == '__main__':

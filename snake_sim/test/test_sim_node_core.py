@@ -148,7 +148,7 @@ def test_old_points_are_dropped_as_time_passes():
     (NAMES + ('joint_9',), [0.0], [[0.0] * 4], 'unknown'),
     (NAMES, [], np.zeros((0, 3)), 'no points'),
     (NAMES, [0.0, 0.0], np.zeros((2, 3)), 'strictly increasing'),
-    (NAMES, [0.0], [[0.0, math.nan, 0.0]], 'non-finite'),
+    (NAMES, [0.0], [[0.0, math.nan, 0.0]], 'point 0: positions not finite'),
     (NAMES, [0.0], [[0.0, 0.0]], 'positions'),
 ])
 def test_bad_trajectories_are_rejected_with_a_reason(names, times, positions, message):
@@ -180,11 +180,26 @@ def test_pacer_catches_up_in_batches_and_gives_up_time_beyond_the_lag_limit():
     assert pacer.steps_due(0.03, 0.04) == 20         # the rest on the next tick
     assert pacer.overruns == 0
     assert pacer.steps_due(1.0, 0.06) == 40          # owed 1.94 s: all but 0.1 s given up
-    assert pacer.overruns == 1 and pacer.forgiven_s == pytest.approx(1.84)
-    assert pacer.anchor == pytest.approx((0.95, 0.06))
+    assert pacer.overruns == 1 and pacer.behind_target_s == pytest.approx(1.84)
+    assert pacer.anchor == pytest.approx((0.95, 0.06))   # the pace moved, not sim time
     assert pacer.steps_due(1.0, 0.1) == 40
     with pytest.raises(ValueError, match='real_time_factor'):
         pacer.set_real_time_factor(0.0)
+
+
+def test_a_machine_too_slow_for_the_pace_runs_slower_steadily():
+    """Asked 20x, able to do 2x: every tick runs a full batch, sim time advances in
+    whole steps only (never skipped), one overrun for the whole slow stretch."""
+    pacer = RealTimePacer(1e-3, 20.0, max_lag_s=1.0, max_batch_s=0.05)
+    wall, sim = 0.0, 0.0
+    for _ in range(400):
+        steps = pacer.steps_due(wall, sim)
+        sim += steps * 1e-3
+        wall += 0.025                                 # each batch of 50 steps takes 25 ms
+        pacer.record(wall, sim, busy_s=0.025)
+    assert sim == pytest.approx(399 * 0.05)          # the first tick anchors the pace
+    assert pacer.measured_real_time_factor == pytest.approx(2.0, rel=1e-2)
+    assert pacer.overruns == 1 and pacer.lagging
 
 
 # -- settings -----------------------------------------------------------------

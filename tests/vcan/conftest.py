@@ -5,6 +5,11 @@ these tests need SocketCAN (a VM, this machine's kernel has no AF_CAN) or boot
 VMs themselves. run_vcan_tests.sh sets ``SNAKE_VCAN_SESSION=1`` and runs pytest
 twice: on the host for the runner's own tests (``HOST_SIDE``), and inside one
 VM (``vm_run.py`` sets ``SNAKE_VCAN_GUEST=1``) for all the others.
+
+``test_vcan_hardware_launch.py`` (the plain-Python starter's hardware stack with
+``emulator:=true`` on vcan0) runs only with ``VCAN_SET=hardware``: under TCG on a
+loaded host its stack start took over 7 min, too long and too uncertain for every
+CI run yet (issue 15, left open).
 """
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ import os
 import pytest
 
 HOST_SIDE = frozenset({'test_vcan_runner.py'})
+OPT_IN = {'test_vcan_hardware_launch.py': 'hardware'}    # file -> the VCAN_SET that runs it
 IN_SESSION = os.environ.get('SNAKE_VCAN_SESSION') == '1'
 IN_GUEST = os.environ.get('SNAKE_VCAN_GUEST') == '1'
 
@@ -21,6 +27,8 @@ def pytest_ignore_collect(collection_path, config):
     if collection_path.suffix != '.py' or not collection_path.name.startswith('test_'):
         return None
     if not IN_SESSION:
+        return True
+    if collection_path.name in OPT_IN and os.environ.get('VCAN_SET') != OPT_IN[collection_path.name]:
         return True
     return (collection_path.name in HOST_SIDE) == IN_GUEST
 

@@ -41,17 +41,18 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_com_path(series, results, path: Path) -> None:
-    odom = series.odometry
+def plot_com_path(com, results, path: Path) -> None:
+    """com: (t_ns (K,), COM m (K, 2)), from the odometry and the joint angles."""
+    t_ns, xy = com
     fig, ax = plt.subplots(figsize=(6.5, 5.5), layout='constrained')
     colours = plt.rcParams['axes.prop_cycle'].by_key()['color']
     for k, result in enumerate(results):
         seg = result.segment
-        inside = (odom.t_ns >= seg.start_ns) & (odom.t_ns <= seg.end_ns)
-        ax.plot(odom.xy[inside, 0], odom.xy[inside, 1], color=colours[k % len(colours)],
+        inside = (t_ns >= seg.start_ns) & (t_ns <= seg.end_ns)
+        ax.plot(xy[inside, 0], xy[inside, 1], color=colours[k % len(colours)],
                 label=f'segment {k}')
-    ax.plot(*odom.xy[0], 'ko', ms=5, label='start')
-    ax.plot(*odom.xy[-1], 'ks', ms=5, label='end')
+    ax.plot(*xy[0], 'ko', ms=5, label='start')
+    ax.plot(*xy[-1], 'ks', ms=5, label='end')
     ax.set(xlabel='x [m]', ylabel='y [m]', title='COM path (odom frame)')
     ax.set_aspect('equal', adjustable='datalim')
     ax.grid(True, lw=0.4)

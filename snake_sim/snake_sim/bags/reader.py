@@ -5,12 +5,18 @@ raw bytes yielded by :meth:`BagReader.raw_messages` and decoded separately by
 :meth:`BagReader.decode`, and every low-level error (missing metadata,
 unknown storage, corrupt database, bad CDR) raised as :class:`BagError` with a
 one-line message.  Bags without embedded type definitions (Humble's sqlite3)
-decode with the ROS 2 Jazzy message definitions.
+decode with the ROS 2 Jazzy message definitions.  A bag whose recorder was
+killed (no metadata.yaml, or an MCAP file without its footer) is salvaged
+into a temporary directory first (:mod:`snake_sim.bags.recover`); what was
+recovered is :attr:`BagReader.recovery`.
 """
 from __future__ import annotations
 
 import dataclasses
+import shutil
 import sqlite3
+import struct
+import tempfile
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -24,8 +30,12 @@ from rosbags.typesys.base import TypesysError
 # to decode bags that carry none and to write the definitions into new bags.
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
+# A corrupted container makes the parsers below fail in any way their code allows
+# (a flipped length byte: UnicodeDecodeError, struct.error, KeyError of a type name,
+# IndexError, EOFError): all of them mean "this bag cannot be read".
 _LOW_LEVEL_ERRORS = (AnyReaderError, Rosbag1ReaderError, Rosbag2ReaderError, TypesysError,
-                     OSError, sqlite3.Error)
+                     OSError, sqlite3.Error, ValueError, KeyError, IndexError, EOFError,
+                     struct.error, OverflowError)
 _STORAGE_BY_SUFFIX = {'.mcap': 'mcap', '.db3': 'sqlite3'}
 _FILE_SUFFIXES = ('.mcap', '.db3', '.bag')
 
@@ -61,11 +71,16 @@ class BagReader:
 
     path: a rosbag2 directory (holding metadata.yaml), one rosbag2 storage file
     (``.mcap`` or ``.db3``, read without metadata) or a rosbag1 ``.bag`` file.
+    recover: read an unfinished bag (recorder killed) from what it holds, left
+    unchanged (:attr:`recovery` says what was read); False: BagError instead.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, *, recover: bool = True):
         self.path = Path(path)
+        self.recover = recover
+        self.recovery = None          # snake_sim.bags.recover.Recovery of a salvaged bag
         self._reader: AnyReader | None = None
+        self._salvaged: Path | None = None     # temporary directory of a salvaged bag
 
     def __enter__(self) -> 'BagReader':
         self.open()
@@ -77,6 +92,10 @@ class BagReader:
     def open(self) -> None:
         if not self.path.exists():
             raise BagError(f'{self.path}: no such file or directory')
+        from . import recover  # imports this module
+        if self.recover and recover.needs_recovery(self.path):
+            self._salvage(recover)
+            return
         if self.path.is_dir() and not (self.path / 'metadata.yaml').is_file():
             raise BagError(f'{self.path}: not a rosbag2 bag (no metadata.yaml: not a bag, or '
                            'a recording killed before it could close)')
@@ -90,11 +109,30 @@ class BagReader:
             raise BagError(f'{self.path}: cannot open bag: {_one_line(err)}') from err
         self._reader = reader
 
+    def _salvage(self, recover) -> None:
+        source = recover.storage_file(self.path)
+        self._salvaged = Path(tempfile.mkdtemp(prefix='snake-salvaged-bag-'))
+        try:
+            self.recovery = recover.salvage(source, self._salvaged / 'bag')
+            reader = AnyReader([self._salvaged / 'bag'], default_typestore=TYPESTORE)
+            reader.open()
+        except _LOW_LEVEL_ERRORS as err:
+            self.close()
+            raise BagError(f'{self.path}: cannot open the recovered bag: '
+                           f'{_one_line(err)}') from err
+        except BaseException:
+            self.close()
+            raise
+        self._reader = reader
+
     def close(self) -> None:
         """Close the bag; safe to call twice."""
         reader, self._reader = self._reader, None
         if reader is not None:
             reader.close()
+        salvaged, self._salvaged = self._salvaged, None
+        if salvaged is not None:
+            shutil.rmtree(salvaged, ignore_errors=True)
 
     @property
     def _open_reader(self) -> AnyReader:
@@ -106,6 +144,8 @@ class BagReader:
     def storage(self) -> str:
         """'mcap', 'sqlite3' (rosbag2) or 'rosbag1'."""
         reader = self._open_reader
+        if self.recovery is not None:
+            return self.recovery.storage
         if not reader.is2:
             return 'rosbag1'
         # A bag directory lists its files in metadata.yaml; a storage file is its own.

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from snake_description import load_description
+from snake_energy.core.figures import body_com_and_heading
 from snake_gait.core.energy import EnergyFigures, detect_period, energy_figures
 
 from ..cli_types import nan_to_none
@@ -89,6 +90,7 @@ class Report:
     clock_shifts_s: dict    # source -> s added to put it on the joint-state clock
     align_clocks: bool      # header-stamped sources shifted too
     warnings: tuple
+    recovery: dict | None = None   # what was read from an unfinished bag (recorder killed)
 
     def segment_dicts(self) -> list[dict]:
         rows = []
@@ -118,7 +120,7 @@ class Report:
             'align_clocks': self.align_clocks, 'clock_offsets_s': self.clock_offsets_s,
             'clock_shifts_s': self.clock_shifts_s,
             'segments': self.segment_dicts(), 'files': files or {},
-            'warnings': list(self.warnings),
+            'warnings': list(self.warnings), 'recovery': self.recovery,
         })
 
 
@@ -154,8 +156,17 @@ def _reference_amplitude(reference) -> float | None:
     return amplitude if amplitude > 0 else None
 
 
+def com_track(series: BagSeries, link_length: float):
+    """(t_ns (K,), COM m (K, 2)) from /odom's base_link pose (REP-105) and the joint angles
+    interpolated at the odometry stamps, with the description's kinematics."""
+    odom, joints = series.odometry, series.joint_states
+    q = np.column_stack([np.interp(odom.t_ns, joints.t_ns, column) for column in joints.position.T])
+    com, _ = body_com_and_heading(np.column_stack([odom.xy, odom.heading]), q, link_length)
+    return odom.t_ns, com
+
+
 def segment_figures(series: BagSeries, segment: Segment, t0_ns: int, *, total_mass: float,
-                    c_t: float) -> SegmentResult:
+                    c_t: float, link_length: float, gravity: float) -> SegmentResult:
     joints = series.joint_states
     notes: list = []
     inside = (joints.t_ns >= segment.start_ns) & (joints.t_ns <= segment.end_ns)
@@ -175,15 +186,17 @@ def segment_figures(series: BagSeries, segment: Segment, t0_ns: int, *, total_ma
         if reference is not None:
             amplitude = _reference_amplitude(reference)
     odometry = {}
-    if series.odometry is not None:
-        odometry = dict(com_t=(series.odometry.t_ns - t0_ns) * 1e-9,
-                        com_xy=series.odometry.xy)
+    if series.odometry is not None:       # REP-105: the base_link pose
+        odometry = dict(base_t=(series.odometry.t_ns - t0_ns) * 1e-9,
+                        base_pose=np.column_stack([series.odometry.xy, series.odometry.heading]),
+                        link_length=link_length)
     tracking = {}
     if reference is not None:
-        tracking = dict(joint_positions=q, joint_reference=reference, joint_amplitude=amplitude)
+        tracking = dict(joint_reference=reference, joint_amplitude=amplitude)
     figures = energy_figures(
         t, joints.velocity[inside][keep], joints.effort[inside][keep], period_s=period,
-        skip_periods=SKIP_PERIODS, total_mass=total_mass, c_t=c_t, **odometry, **tracking)
+        skip_periods=SKIP_PERIODS, total_mass=total_mass, c_t=c_t, gravity=gravity,
+        joint_positions=q, **odometry, **tracking)
     if figures.duration_s > 0 and figures.periods_averaged == 0 and period:
         notes.append(f'shorter than {SKIP_PERIODS} + 1 gait periods: not a whole-period '
                      'average')
@@ -227,6 +240,12 @@ def analyse(bag_path: str | Path, *, total_mass: float | None = None,
         storage = bag.storage
         topics = {name: {'type': info.msgtype, 'messages': info.message_count}
                   for name, info in sorted(bag.topics.items())}
+        recovery = bag.recovery
+    warnings = tuple(series.warnings)
+    if recovery is not None:
+        # First: the other warnings are about what could be read.
+        warnings = (f'unfinished bag (recorder killed?): {recovery.summary()}; '
+                    f'`record --recover {bag_path}` repairs it in place',) + warnings
     description = load_description()
     mass, mass_source = _first_given((total_mass, 'option'), (series.total_mass, 'diagnostics'),
                                      (description.total_mass, 'description'))
@@ -234,15 +253,41 @@ def analyse(bag_path: str | Path, *, total_mass: float | None = None,
                                          (description.surface().c_t,
                                           'description default surface'))
     joints = series.joint_states
+    warnings += limit_warnings(joints, description.limits)
     t0 = int(joints.t_ns[0])
     segments = split_segments(series)
-    results = tuple(segment_figures(series, s, t0, total_mass=mass, c_t=c_t_value)
+    results = tuple(segment_figures(series, s, t0, total_mass=mass, c_t=c_t_value,
+                                    link_length=description.link.length, gravity=description.gravity)
                     for s in segments)
     report = Report(Path(bag_path), storage, t0, (int(joints.t_ns[-1]) - t0) * 1e-9, results,
                     segments[0].source, mass, mass_source, c_t_value, c_t_source, topics,
                     dict(series.time_bases), dict(series.clock_offsets_s),
-                    dict(series.clock_shifts_s), series.align_clocks, series.warnings)
+                    dict(series.clock_shifts_s), series.align_clocks, warnings,
+                    None if recovery is None else recovery.as_dict())
     return report, series
+
+
+# /joint_states values beyond the description's limits by more than this fraction are
+# flagged: the figures computed from them (P_in = sum tau*dq) describe no real robot.
+LIMIT_TOLERANCE = 0.05
+
+
+def limit_warnings(joints, limits) -> tuple[str, ...]:
+    """One warning per /joint_states field (position rad, velocity rad/s, effort N*m) with
+    finite samples beyond the description's joint limit (x 1 + LIMIT_TOLERANCE)."""
+    out = []
+    for field, limit, unit in (('position', limits.position, 'rad'),
+                               ('velocity', limits.velocity, 'rad/s'),
+                               ('effort', limits.torque, 'N*m')):
+        values = np.abs(np.asarray(getattr(joints, field), float))
+        values = values[np.isfinite(values)]
+        beyond = values > limit * (1 + LIMIT_TOLERANCE)
+        if beyond.any():
+            worst = float(values.max())
+            out.append(f'/joint_states {field}: {int(beyond.sum())} of {values.size} values '
+                       f'beyond the joint limit {limit:g} {unit} (up to {worst:.4g} {unit}, '
+                       f'{worst / limit:.3g}x): figures from them are not physical')
+    return tuple(out)
 
 
 def _first_given(*candidates):
@@ -294,7 +339,8 @@ def write_report(report: Report, series: BagSeries, output_dir: str | Path) -> d
         (staging / names['json']).write_text(json.dumps(data, indent=2, allow_nan=False) + '\n')
         _write_csv(data['segments'], staging / names['csv'])
         if series.odometry is not None:
-            plots.plot_com_path(series, report.results, staging / names['com_path_png'])
+            plots.plot_com_path(com_track(series, load_description().link.length), report.results,
+                                staging / names['com_path_png'])
         plots.plot_joint_angles(series, report.results, report.t0_ns,
                                 staging / names['joint_angles_png'])
         plots.plot_joint_torques(series, report.results, report.t0_ns,

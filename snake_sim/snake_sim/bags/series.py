@@ -73,7 +73,8 @@ class JointStates:
 
 @dataclasses.dataclass(frozen=True)
 class Odometry:
-    """nav_msgs/Odometry: t_ns (K,), COM position xy m (K, 2), heading rad (K,)."""
+    """nav_msgs/Odometry: t_ns (K,), base_link position xy m (K, 2) and yaw rad (K,) in odom
+    (REP-105; bags recorded before the sim followed it carry the COM and mean heading)."""
     t_ns: np.ndarray
     xy: np.ndarray
     heading: np.ndarray

@@ -3,21 +3,63 @@
 A thin layer over ``rosbags.rosbag2.Writer``: topics are added by name and
 type (definitions and type hashes from the ROS 2 Jazzy typestore, so readers
 need no message packages), messages are written as the CDR bytes received,
-and :meth:`BagWriter.close` writes ``metadata.yaml`` (the bag is unreadable
-without it).  Bag format version 9, the one ROS 2 Jazzy's rosbag2 writes.
+and :meth:`BagWriter.close` writes ``metadata.yaml``.  Bag format version 9,
+the one ROS 2 Jazzy's rosbag2 writes.
+
+Crash safety: what was written reaches the disk at least every
+``flush_period_s`` (:meth:`BagWriter.flush`): MCAP closes the pending chunk,
+with a CRC-32 of its records, and fsyncs the file; sqlite3 commits (sqlite
+syncs on commit).  A recorder killed before :meth:`close` leaves a bag that
+:mod:`snake_sim.bags.recover` reads back to the last flush.
 """
 from __future__ import annotations
 
+import os
+import sqlite3
+import time
+from binascii import crc32
 from pathlib import Path
 from typing import Iterable, Sequence
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.storage_mcap import McapWriter
 
 from .reader import TYPESTORE, BagError
 
 JAZZY_BAG_VERSION = 9
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+# s: the longest a written message waits before it is on the disk (plus the caller's
+# polling period, see BagWriter.flush_if_due).
+FLUSH_PERIOD_S = 0.5
+# Offset of uncompressed_crc in an MCAP chunk record: opcode 1 + record length 8 +
+# message_start_time 8 + message_end_time 8 + uncompressed_size 8.
+_CHUNK_CRC_OFFSET = 1 + 8 + 8 + 8 + 8
+
+
+class _CrcMcapWriter(McapWriter):
+    """rosbags' MCAP storage writer, with the chunk CRC filled in.
+
+    rosbags (0.11.9) writes uncompressed_crc = 0 ("not computed", allowed by
+    the MCAP spec) and has no option for it, and it closes a chunk only when
+    1 MiB has piled up (no size or flush option either; ``close_chunk`` is
+    public). A recovery must tell a complete chunk from a torn one, so the
+    CRC-32 of the chunk's records is written into the record in place.
+    """
+
+    def close_chunk(self) -> None:
+        chunk_start = self.bio.tell()
+        with self.chunk.bio.getbuffer() as records:
+            crc = crc32(records)
+        super().close_chunk()
+        end = self.bio.tell()
+        self.bio.seek(chunk_start + _CHUNK_CRC_OFFSET)
+        self.bio.write(crc.to_bytes(4, 'little'))
+        self.bio.seek(end)
+
+
+class _Writer(Writer):
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _CrcMcapWriter}
 
 
 def qos_time(duration_ns: int) -> QosTime:
@@ -74,21 +116,26 @@ class BagWriter:
 
     path: the bag directory to create (must not exist).
     storage: 'mcap' (default, as ROS 2 Jazzy) or 'sqlite3'.
+    flush_period_s: s, flush (to the disk) when the oldest unflushed data is this old,
+    checked at every write and :meth:`flush_if_due`; None: only at close.
     """
 
     def __init__(self, path: str | Path, storage: str = 'mcap', *,
-                 version: int = JAZZY_BAG_VERSION):
+                 version: int = JAZZY_BAG_VERSION, flush_period_s: float | None = FLUSH_PERIOD_S):
         if storage not in STORAGES:
             raise BagError(f'unknown storage {storage!r}; choose one of {sorted(STORAGES)}')
         self.path = Path(path)
         self.storage = storage
         try:
-            self._writer = Writer(self.path, version=version, storage_plugin=STORAGES[storage])
+            self._writer = _Writer(self.path, version=version, storage_plugin=STORAGES[storage])
         except WriterError as err:
             raise BagError(f'cannot create bag: {err}') from err
+        self.flush_period_s = flush_period_s
         self._connections = {}
         self._counts: dict[str, int] = {}
         self._open = False
+        self._unflushed_since: float | None = None   # monotonic s of the oldest unflushed data
+        self.flushes = 0
 
     def __enter__(self) -> 'BagWriter':
         self.open()
@@ -121,6 +168,7 @@ class BagWriter:
         except WriterError as err:
             raise BagError(f'{topic}: {err}') from err
         self._counts[topic] = 0
+        self._mark_unflushed()
 
     def has_topic(self, topic: str) -> bool:
         return topic in self._connections
@@ -129,6 +177,42 @@ class BagWriter:
         """Store one serialized message of ``topic`` at ``stamp_ns`` (ns since the epoch)."""
         self._writer.write(self._connections[topic], int(stamp_ns), data)
         self._counts[topic] += 1
+        self._mark_unflushed()
+        self.flush_if_due()
+
+    def _mark_unflushed(self) -> None:
+        if self._unflushed_since is None:
+            self._unflushed_since = time.monotonic()
+
+    def flush_if_due(self) -> bool:
+        """Flush if the oldest unflushed data is ``flush_period_s`` old; True if it did.
+        Call it periodically (the recorder: every 0.1 s) so that a quiet topic's last
+        messages reach the disk too."""
+        since = self._unflushed_since
+        if (self._open and since is not None and self.flush_period_s is not None
+                and time.monotonic() - since >= self.flush_period_s):
+            self.flush()
+            return True
+        return False
+
+    def flush(self) -> None:
+        """Put everything written so far on the disk: MCAP closes the pending chunk
+        (CRC-checked) and fsyncs; sqlite3 commits."""
+        storage = self._writer.storage
+        if not self._open or storage is None:
+            return
+        try:
+            if isinstance(storage, McapWriter):
+                if storage.chunk.bio.tell():
+                    storage.close_chunk()
+                storage.bio.flush()
+                os.fsync(storage.bio.fileno())
+            else:
+                storage.conn.commit()
+        except (OSError, sqlite3.Error) as err:
+            raise BagError(f'{self.path}: cannot write: {err}') from err
+        self._unflushed_since = None
+        self.flushes += 1
 
     @property
     def counts(self) -> dict[str, int]:

@@ -1,4 +1,4 @@
-"""Keep fixed-step physics in step with the wall clock, and measure how well it does.
+"""Pace fixed-step physics against the wall clock, and measure how well it does.
 
 ROS-free. The sim node calls :meth:`RealTimePacer.steps_due` on each timer
 tick, runs that many physics steps as one batch, and reports
@@ -6,15 +6,18 @@ tick, runs that many physics steps as one batch, and reports
 factor (simulated seconds per wall second) and the load (the fraction of wall
 time spent stepping: 1 - load is the margin left on this machine).
 
-Catching up is spread over ticks of at most ``max_batch_s`` simulated seconds,
-so the node's other callbacks (the trajectory input) run in between.
-If the physics falls further behind than ``max_lag_s`` of simulated time, the
-pacer stops trying to catch up (it re-anchors, counts an overrun and adds the
-simulated time it gave up to :attr:`RealTimePacer.forgiven_s`), so a slow
-machine runs the simulation slower than asked instead of in ever longer
-bursts; the measured real-time factor then shows it. A node that stamps with
-wall time re-reads :attr:`RealTimePacer.anchor` (wall s, sim s: the sim time
-due at that wall time) whenever it changes, so its stamps stay on the wall clock.
+Sim time is never skipped: it is the number of physics steps run times the
+step, and the node stamps with it (``/clock``). The pacer only decides how
+many steps are due. Catching up is spread over ticks of at most
+``max_batch_s`` simulated seconds, so the node's other callbacks (the
+trajectory input) run in between. When the physics is more than
+``max_lag_s`` of simulated time behind the asked pace, the pacer stops trying
+to catch up: it moves its wall-clock anchor (counted in
+:attr:`RealTimePacer.overruns`, the simulated time it no longer owes summed in
+:attr:`RealTimePacer.behind_target_s`), so a machine too slow for the asked
+real-time factor runs the simulation slower, steadily, instead of in ever
+longer bursts; the measured real-time factor shows by how much. Nodes on
+sim time (``use_sim_time``) then simply run slower too, with the same physics.
 """
 from __future__ import annotations
 
@@ -39,9 +42,10 @@ class RealTimePacer:
         self.max_lag_s = float(max_lag_s)
         self.max_batch_s = float(max_batch_s)
         self.window_s = float(window_s)
-        self.overruns = 0
-        self.forgiven_s = 0.0   # simulated s given up by re-anchoring
-        self.anchor: tuple[float, float] | None = None   # (wall s, sim s)
+        self.overruns = 0            # times the physics fell max_lag_s behind the pace
+        self.behind_target_s = 0.0   # simulated s the pace was moved back by, in all
+        self.lagging = False         # now more than max_lag_s behind
+        self.anchor: tuple[float, float] | None = None   # (wall s, sim s) of the pace
         self._history: collections.deque = collections.deque()  # (wall s, sim s, busy s)
         self.set_real_time_factor(real_time_factor)
 
@@ -53,16 +57,20 @@ class RealTimePacer:
         self.anchor = None   # re-anchored at the next tick
 
     def steps_due(self, wall_s: float, sim_s: float) -> int:
-        """Physics steps to run now so that sim time tracks wall time."""
+        """Physics steps to run now so that sim time keeps the asked pace (if it can)."""
         if self.anchor is None:
             self.anchor = (wall_s, sim_s)
         wall0, sim0 = self.anchor
         owed = sim0 + self.real_time_factor * (wall_s - wall0) - sim_s
         if owed > self.max_lag_s:
-            self.overruns += 1
-            self.forgiven_s += owed - self.max_lag_s
+            # Too slow for the asked pace: the pace moves, sim time does not jump.
+            self.overruns += 0 if self.lagging else 1
+            self.lagging = True
+            self.behind_target_s += owed - self.max_lag_s
             self.anchor = (wall_s - self.max_lag_s / self.real_time_factor, sim_s)
             owed = self.max_lag_s
+        elif owed < 0.5 * self.max_lag_s:
+            self.lagging = False
         # the small slack keeps float round-off from dropping a due step
         return max(0, int(math.floor(min(owed, self.max_batch_s) / self.dt + 1e-6)))
 

@@ -16,7 +16,7 @@ from .stepper import SnakeStepper
 
 # Parameters that can change while the node runs; the others shape the model
 # and are read-only (restart the node to change them).
-LIVE_PARAMETERS = ('real_time_factor', 'command_timeout_s')
+LIVE_PARAMETERS = ('real_time_factor', 'command_timeout_s', 'input_wait_s')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,8 +33,14 @@ class SimSettings:
     links, link_length (m), link_mass (kg): model overrides (0 = description).
     real_time_factor: simulated seconds per wall second (> 0).
     publish_clock: publish /clock and stamp with sim time from 0 (others then
-        run with use_sim_time); otherwise stamps are wall time.
+        run with use_sim_time: the sim stack's default); otherwise stamps are
+        wall time from the first tick on, never re-anchored (a machine too slow
+        for real time then stamps behind the wall clock).
     command_timeout_s: s without a trajectory before holding the pose.
+    input_wait_s: s of wall time the sim waits, with publish_clock, for the next
+        trajectory when the physics reaches the end of the last one (the gait,
+        on the sim's /clock, is late on a busy machine), instead of running past
+        it and holding the pose; sim time stands still meanwhile. 0 = never wait.
     """
     physics_rate_hz: float = 1000.0
     publish_rate_hz: float = 100.0
@@ -51,6 +57,7 @@ class SimSettings:
     real_time_factor: float = 1.0
     publish_clock: bool = False
     command_timeout_s: float = 0.5
+    input_wait_s: float = 1.0
 
     @classmethod
     def defaults(cls) -> dict:
@@ -91,6 +98,7 @@ class SimSettings:
                              f'got {self.links!r}')
         _in_range('real_time_factor', self.real_time_factor, 1e-3, 1e3)
         _in_range('command_timeout_s', self.command_timeout_s, 1e-3, 3600.0)
+        _in_range('input_wait_s', self.input_wait_s, 0.0, 60.0)
 
     @property
     def dt(self) -> float:

@@ -23,7 +23,13 @@ Semantics (the shared interface in ``snake_description.interface``):
     (``no_input``), disabled (``disabled``) or emergency-stopped (``estop``): the
     reference holds the measured pose at the moment the hold began, zero velocity;
   * the emergency stop latches until :meth:`set_enabled` (True); enabling again
-    drops the old trajectory, so only fresh input moves the robot.
+    drops the old trajectory, so only fresh input moves the robot;
+  * what is accepted and how the reference is limited is the bridge's rule
+    (:mod:`snake_description.trajectory_rules`): the same rejections with the same
+    reasons (a NaN or inf velocity included), positions clamped to the joint limit,
+    velocities to the velocity limit, and each sample at most ``velocity_limit x`` the
+    elapsed time from the previous one, so a jump (a trajectory far from the pose, a
+    resume after a hold) becomes a ramp at the velocity limit.
 """
 from __future__ import annotations
 
@@ -34,9 +40,15 @@ from typing import Sequence
 
 import numpy as np
 
+from snake_description.trajectory_rules import (  # noqa: F401  (MAX_TRAJECTORY_POINTS re-exported)
+    MAX_TRAJECTORY_POINTS,
+    SetpointLimiter,
+    TrajectoryRejected,
+    validate_trajectory,
+)
 
-class TrajectoryError(ValueError):
-    """A trajectory that cannot be used; the message says why."""
+# A trajectory that cannot be used; the message says why. The bridge's exception (one rule).
+TrajectoryError = TrajectoryRejected
 
 
 class ReferenceStatus(enum.Enum):
@@ -73,15 +85,22 @@ class TrajectoryBuffer:
     """joint_names: the robot's joints in its own order (tail to head).
     timeout_s: s of controller time without a new trajectory before ``stale``.
     position_limit: rad, symmetric; points beyond it are clipped and counted.
+    velocity_limit: rad/s; point velocities beyond it are clipped.
+    Both limit the sampled reference as the bridge limits its setpoints
+    (:class:`~snake_description.trajectory_rules.SetpointLimiter`): inside the limits,
+    and each sample at most ``velocity_limit x`` the time since the previous one from it.
     """
 
     def __init__(self, joint_names: Sequence[str], *, timeout_s: float,
-                 position_limit: float = math.inf):
+                 position_limit: float = math.inf, velocity_limit: float = math.inf):
         if not (math.isfinite(timeout_s) and timeout_s > 0):
             raise ValueError(f'timeout_s must be a positive finite number, got {timeout_s!r}')
         self.joint_names = tuple(joint_names)
         self.timeout_s = float(timeout_s)
         self.position_limit = float(position_limit)
+        self.velocity_limit = float(velocity_limit)
+        self.limiter = SetpointLimiter(self.position_limit, self.velocity_limit)
+        self._reference: tuple[float, np.ndarray] | None = None   # (s, rad) the last sample
         self._index = {name: k for k, name in enumerate(self.joint_names)}
         self._points: _Points | None = None
         self._last_received: float | None = None
@@ -95,6 +114,7 @@ class TrajectoryBuffer:
         self.last_error = ''
         self.stale_events = 0
         self.clipped_points = 0
+        self.limited_samples = 0     # samples the limiter changed (limit or step bound)
 
     @property
     def n_joints(self) -> int:
@@ -112,6 +132,17 @@ class TrajectoryBuffer:
         self._enabled = bool(on)
         if on:
             self._estopped = False
+
+    @property
+    def end_s(self) -> float | None:
+        """s, time of the last buffered point (None: no trajectory buffered)."""
+        return None if self._points is None else float(self._points.times[-1])
+
+    @property
+    def stale_after_s(self) -> float | None:
+        """s, the time from which samples are stale without a new trajectory (None: none
+        received since the last enable)."""
+        return None if self._last_received is None else self._last_received + self.timeout_s
 
     def emergency_stop(self) -> None:
         """Hold the pose now and ignore trajectories until enabled again."""
@@ -150,41 +181,31 @@ class TrajectoryBuffer:
 
     def _validated(self, start_s, joint_names, time_from_start, positions, velocities,
                    current_positions) -> _Points:
-        names = list(joint_names)
-        missing = [n for n in self.joint_names if n not in names]
-        unknown = [n for n in names if n not in self._index]
-        if missing or unknown or len(set(names)) != len(names):
-            raise TrajectoryError(f'joint names must be each of {list(self.joint_names)} once; '
-                                  f'missing {missing}, unknown {unknown}, got {names}')
-        times = np.asarray(time_from_start, dtype=float).reshape(-1)
-        if len(times) == 0:
-            raise TrajectoryError('trajectory has no points')
-        try:
-            q = np.asarray(positions, dtype=float).reshape(len(times), len(names))
-        except ValueError:
-            raise TrajectoryError(f'each of the {len(times)} points needs {len(names)} '
-                                  'positions') from None
         if velocities is None:
-            dq = np.full_like(q, math.nan)
-        else:
-            try:
-                dq = np.asarray(velocities, dtype=float).reshape(q.shape)
-            except ValueError:
-                raise TrajectoryError(f'each point needs {len(names)} velocities or none') from None
-        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(q))):
-            raise TrajectoryError('non-finite time or position in trajectory')
-        if times[0] < 0 or np.any(np.diff(times) <= 0):
-            raise TrajectoryError('time_from_start must be >= 0 and strictly increasing')
-        order = [names.index(n) for n in self.joint_names]
-        q, dq = q[:, order], dq[:, order]
+            velocities = [()] * len(positions)
+        # The bridge's rule (snake_description.trajectory_rules): names, lengths, finite
+        # values (a NaN velocity is refused, an empty row is "not given"), increasing times,
+        # the point bound.
+        times, q, dq = validate_trajectory(joint_names, time_from_start, positions, velocities,
+                                           self.joint_names)
+        if not math.isfinite(start_s):
+            raise TrajectoryError(f'start time not finite: {start_s}')
+        # Points beyond the limits are clamped, as the bridge clamps its setpoints: the
+        # Hermite segments then stay near the limit (a 1e6 rad/s velocity would swing
+        # them far past it) and the limiter in sample() does the rest.
         beyond = np.abs(q) > self.position_limit
         if np.any(beyond):
             self.clipped_points += int(np.any(beyond, axis=1).sum())
             q = np.clip(q, -self.position_limit, self.position_limit)
+        if dq is not None:
+            dq = np.where(beyond, 0.0, np.clip(dq, -self.velocity_limit, self.velocity_limit))
+        else:
+            dq = np.full_like(q, math.nan)
         times = start_s + times
         if times[0] > start_s and current_positions is not None:
             times = np.concatenate(([start_s], times))
-            q = np.vstack((np.asarray(current_positions, dtype=float), q))
+            q = np.vstack((np.clip(np.asarray(current_positions, dtype=float),
+                                   -self.position_limit, self.position_limit), q))
             dq = np.vstack((np.zeros(self.n_joints), dq))
         missing_dq = ~np.isfinite(dq)
         if np.any(missing_dq):
@@ -224,12 +245,36 @@ class TrajectoryBuffer:
             q[holding], dq[holding] = self._hold, 0.0
         if k and not status[-1].holds_pose:
             self._hold = None
+        q, dq = self._limited(times, q, dq, current_positions)
         if k:
             new = status[-1]
             if new is ReferenceStatus.STALE and self.status is not ReferenceStatus.STALE:
                 self.stale_events += 1
             self.status = new
         return ReferenceSample(q, dq, self.status)
+
+
+    def _limited(self, times, q, dq, current_positions):
+        """The references through the limiter, sample by sample: the first sample steps
+        from the last one (or from the measured pose), so a resume after a hold ramps."""
+        if not np.isfinite(self.velocity_limit) and not np.isfinite(self.position_limit):
+            return q, dq
+        if self._reference is None:
+            self._reference = (times[0], np.asarray(current_positions, dtype=float))
+        t_last, q_last = self._reference
+        slew = np.isfinite(self.velocity_limit)
+        for j, t in enumerate(times):
+            q[j], dq[j], clamped = self.limiter.apply(q[j], dq[j], q_last if slew else None,
+                                                      max(t - t_last, 0.0))
+            self.limited_samples += clamped
+            t_last, q_last = t, q[j]
+        if len(times):
+            self._reference = (t_last, q_last.copy())
+        return q, dq
+
+    def forget_reference(self) -> None:
+        """The plant was reset: the next sample steps from the measured pose."""
+        self._reference = None
 
 
 def _drop_before(points: _Points, t: float) -> _Points:
