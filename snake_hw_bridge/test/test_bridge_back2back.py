@@ -123,13 +123,11 @@ def ramped_gait(duration_s: float, points_per_s: int = 50):
                          omega_rate=1.0, ramp_time=0.5)
     gait.enable(True)
     times = np.arange(int(duration_s * points_per_s) + 1) / points_per_s
-    q, dq = [], []
-    for _ in times:
-        sample = gait.sample([0.0])
-        q.append(sample.q[0])
-        dq.append(sample.dq[0])
-        gait.step(1.0 / points_per_s)
-    return times, np.array(q), np.array(dq)
+    # One call for the whole future (equal to stepping point by point, tested in
+    # snake_gait): point by point costs ~0.25 ms each, minutes on the vcan VM's
+    # emulated CPU, during which no control cycle runs and the modules go stale.
+    sample = gait.sample(times)
+    return times, np.array(sample.q), np.array(sample.dq)
 
 
 def tracking_pairs(frames):
