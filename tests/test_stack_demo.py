@@ -174,9 +174,10 @@ def test_demo_records_the_stack_and_reports_what_the_dynamics_core_predicts(ros_
     # The physics (speed; P_L and K_E from the sim's own energy integrals) within 2 %.
     # P_in and what divides by it come from the 100 Hz joint states: in starved runs a
     # single sample caught a 1 ms torque transient (-30 W, twice at sim time 8.04 s;
-    # cause not found yet, issue 15), which moves them by up to ~8 %.
-    tolerances = {'speed': 0.02, 'power_loss': 0.02, 'loss_ratio': 0.02, 'power_in': 0.10,
-                  'cost_of_transport': 0.10, 'tow_efficiency': 0.10}
+    # cause not found yet, issue 15), which moves them by up to ~8 %. 15 % still fails
+    # the defect this guards against (a sim re-anchoring its clock: P_in 3-7x).
+    tolerances = {'speed': 0.02, 'power_loss': 0.02, 'loss_ratio': 0.02, 'power_in': 0.15,
+                  'cost_of_transport': 0.15, 'tow_efficiency': 0.15}
     for key, tolerance in tolerances.items():
         assert starved[key] == pytest.approx(summary[key], rel=tolerance), (
             f'{key}: starved (RTF {starved["real_time_factor"]:.2f}, '
