@@ -346,7 +346,10 @@ def test_joint_states_come_back_for_all_nine_modules(enabled, probe):
 
 
 def test_candump_log_decodes_to_the_gait_setpoints(enabled, probe):
-    start = time.time()
+    # The fixture may just have enabled the bridge again, which drops its trajectory
+    # until the gait's next message (2 Hz here) and ramps to it: the window starts
+    # after two gait messages, in steady following.
+    start = time.time() + 2.0 / GAIT_PARAMS['rate_hz']
     probe.wait(lambda: len(setpoints_per_sync(bus_log(enabled.candump, start))[0])
                >= SETPOINT_WINDOW_S * CONTROL_RATE_HZ, f'{SETPOINT_WINDOW_S} s of setpoints')
     frames = bus_log(enabled.candump, start)
