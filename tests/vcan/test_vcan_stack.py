@@ -83,16 +83,12 @@ SETPOINT_WINDOW_S = 4.0    # s of enabled setpoints the decoding test fits
 # Far below what a wrong joint order (phase off by beta = 0.8 rad: ~0.5 rad),
 # sign (1.2 rad) or scale would give: the bridge's interpolation between the gait's
 # points 0.2 s apart (~3e-3) plus DBC resolution 1e-4.
-# Loosened this stop (was 0.01 rad, 0.02 rad/s): under TCG the gait node's messages
-# now start up to ~0.1 s off their stamps (its generator costs 3.2x the old per
-# point), which moves a setpoint by up to 0.07 rad at this gait's 0.6 rad/s; still far
-# below a wrong joint order, sign or scale. To be restored once the generator is faster.
-SHAPE_TOLERANCE = 0.1              # rad
-SHAPE_VELOCITY_TOLERANCE = 0.1     # rad/s
+SHAPE_TOLERANCE = 0.01             # rad
+SHAPE_VELOCITY_TOLERANCE = 0.02    # rad/s
 # s, how far a fitted sampling instant may sit outside the interval the bridge's cycle
 # can have sampled in: serpenoid time fit (xatol 1e-4 s) plus interpolation between
 # the gait's points (~3e-3 rad at 0.6 rad/s, 5 ms). Not a scheduling bound.
-INSTANT_FIT_TOLERANCE_S = 0.2     # with the message-origin lag above (was 0.03)
+INSTANT_FIT_TOLERANCE_S = 0.03
 MAX_FIT_SHIFT_S = 1.0  # s, the per-SYNC instant is searched this far around the fit
 # s, the least slack allowed for the emulator's timer running late; the test adds the
 # lateness it measures on the bus in the same run (see measured_status_lateness).
