@@ -10,6 +10,7 @@ timer. Parameters: see ``BRIDGE_PARAMETERS`` and docs/hardware_bridge.md.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -25,7 +26,6 @@ from . import conversions, parameters
 from .core import protocol as proto
 from .core.bridge import BridgeCore, BridgeSettings
 from .core.canbus import BusOpenError
-from .core.trajectory import TrajectoryRejected
 from .parameters import ParameterSpec
 from .runtime import CoreNode
 
@@ -70,9 +70,12 @@ class BridgeNode(CoreNode):
             JointState, interface.JOINT_STATES_TOPIC, qos_profile_sensor_data)
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
+        # Raw: the bytes are taken as they are; the point count is checked before anything
+        # is converted, and the conversion runs on the core's intake thread.
         self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC,
                                  self._on_trajectory,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+                                 raw=True)
         self.create_service(Trigger, interface.EMERGENCY_STOP_SERVICE, self._on_emergency_stop)
         self.create_service(SetBool, interface.ENABLE_SERVICE, self._on_enable)
         self._control_timer = self.create_timer(self.core.settings.period_s, self._on_control)
@@ -91,22 +94,29 @@ class BridgeNode(CoreNode):
             self._control_timer = self.create_timer(self.core.settings.period_s, self._on_control)
         self.get_logger().info(f'parameters changed: {sorted(p.name for p in changes)}')
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        names, times, positions, velocities, stamp = conversions.trajectory_fields(msg)
+    def _on_trajectory(self, data: bytes) -> None:
         now = self.now_s()
         try:
-            self.core.set_trajectory(names, times, positions, velocities,
-                                     now if stamp is None else stamp, now)
-        except TrajectoryRejected as exc:
-            self.get_logger().warning(f'trajectory rejected, nothing sent: {exc}',
-                                      throttle_duration_sec=1.0)
+            points = conversions.trajectory_point_count(data)
+        except ValueError as exc:
+            points = 0        # let the conversion reject it, with its reason
+            self.get_logger().debug(f'trajectory size unreadable: {exc}')
+        self.core.receive_trajectory(points, functools.partial(
+            conversions.trajectory_fields_from_cdr, data), now)
+        self._log_rejections()
         self.log_core_events()
+
+    def _log_rejections(self) -> None:
+        for reason in self.core.take_rejections():
+            self.get_logger().warning(f'trajectory rejected, nothing sent: {reason}',
+                                      throttle_duration_sec=1.0)
 
     def _on_control(self) -> None:
         now = self.now_s()
         if self.core.step(now):
             self._joint_states_pub.publish(conversions.joint_state_msg(
                 self.core.joint_state(), self.core.joint_names, now))
+        self._log_rejections()     # those prepared on the intake thread
         self.log_core_events()
 
     def _on_emergency_stop(self, request, response):

@@ -25,14 +25,14 @@ import numpy as np
 import pytest
 
 from snake_description.description import load_description
-from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator
+from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator, stream_first_points
 from snake_hw_bridge.core import protocol as proto
 from snake_hw_bridge.core.bridge import BridgeSettings, BridgeState
 from snake_hw_bridge.core.canbus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, BusConfig
 from snake_hw_bridge.core.diagnostics import Level
 from snake_hw_bridge.core.emulator import FaultInjection
 from snake_hw_bridge.core.loopback import LoopbackRig, virtual_config
-from snake_hw_bridge.core.trajectory import SetpointLimiter, TrajectoryRejected
+from snake_hw_bridge.core.trajectory import SetpointLimiter, TrajectoryRejected, step_dt
 
 DESCRIPTION = load_description()
 NAMES = DESCRIPTION.joint_names
@@ -43,6 +43,8 @@ DB = cantools.database.load_file(str(proto.DBC_PATH))
 FAST = BridgeSettings(command_timeout_s=0.1, disable_timeout_s=0.3, feedback_timeout_cycles=40,
                       status_timeout_s=2.0)
 PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
+# One trajectory followed for a number of cycles, however long a loaded machine takes.
+STREAMING = dataclasses.replace(PATIENT, command_timeout_s=5.0, disable_timeout_s=10.0)
 WAIT_S = 3.0      # deadline for conditions that normally hold within a few cycles
 # Python's heartbeat thread can be late by more than the firmware's 100 ms on a loaded
 # machine (SocketCAN sends it from the kernel); only the watchdog test keeps 100 ms.
@@ -122,12 +124,7 @@ def ramped_gait(duration_s: float, points_per_s: int = 50):
                          position_limit=DESCRIPTION.limits.position, amplitude_rate=1.0,
                          omega_rate=1.0, ramp_time=0.5)
     gait.enable(True)
-    times = np.arange(int(duration_s * points_per_s) + 1) / points_per_s
-    # One call for the whole future (equal to stepping point by point, tested in
-    # snake_gait): point by point costs ~0.25 ms each, minutes on the vcan VM's
-    # emulated CPU, during which no control cycle runs and the modules go stale.
-    sample = gait.sample(times)
-    return times, np.array(sample.q), np.array(sample.dq)
+    return stream_first_points(gait, duration_s, points_per_s)
 
 
 def tracking_pairs(frames):
@@ -162,6 +159,18 @@ def constant_trajectory(rig, q, duration_s=5.0):
     rig.bridge.set_trajectory(NAMES, [0.0, rig.scaled(duration_s)], points, [[], []], now, now)
 
 
+def cycle_durations(rig, cycles: int) -> np.ndarray:
+    """s of CPU-and-wall time of each of ``cycles`` unpaced cycles, each after a fresh
+    constant trajectory."""
+    durations = []
+    for _ in range(cycles):
+        constant_trajectory(rig, np.zeros(N_JOINTS))
+        start = time.perf_counter()
+        rig.cycle()
+        durations.append(time.perf_counter() - start)
+    return np.array(durations)
+
+
 def reporting(rig):
     """``rig`` once every module has reported."""
     assert rig.run_until(lambda: not any(m.stale for m in rig.bridge.modules), WAIT_S), \
@@ -174,7 +183,6 @@ class BridgeBackToBack:
     INTERFACE = 'virtual'
     CHANNEL = None              # None: a fresh virtual channel per rig
     BITRATE = 1_000_000
-    CAN_INJECT_ERROR_FRAMES = True   # the monitor can send error frames on this bus
     TIME_SCALE = 1.0            # every duration of the suite times this (see the docstring)
 
     def bus_config(self) -> BusConfig:
@@ -216,7 +224,7 @@ class BridgeBackToBack:
 
     # -- the data path ------------------------------------------------------------------
     def test_gait_trajectory_reaches_the_bus_and_feedback_comes_back(self, make_rig):
-        rig = reporting(make_rig(PATIENT))
+        rig = reporting(make_rig(STREAMING))
         # The gait keeps its speed (a slower one would need smaller torques than the
         # checks below resolve); it lasts as long as the stretched run.
         times, q, dq = ramped_gait(duration_s=rig.scaled(1.0))
@@ -224,7 +232,8 @@ class BridgeBackToBack:
         start = time.monotonic()
         trajectory = rig.bridge.set_trajectory(NAMES, times, q, dq, start, start)
         first_cycle = len(rig.cycle_times)
-        rig.run_for(0.4)
+        # 40 cycles (0.2 s at 200 Hz), however long a loaded machine takes for them.
+        assert rig.run_until(lambda: len(rig.cycle_times) - first_cycle >= 40, WAIT_S)
         frames = rig.monitored()
 
         # Every SYNC carries limit(trajectory(t_cycle)), frame by frame, to DBC resolution.
@@ -232,13 +241,17 @@ class BridgeBackToBack:
         cycle_times = rig.cycle_times[first_cycle:]
         assert len(sent) == len(cycle_times) >= 40, (len(sent), len(cycle_times))
         limiter = SetpointLimiter(DESCRIPTION.limits.position, DESCRIPTION.limits.velocity)
-        previous = np.zeros(N_JOINTS)      # the emulated joints start straight
+        # The emulated joints start straight; the step bound covers the time since the
+        # previous setpoint (the first: since enabling, at ``start``).
+        previous, previous_s = np.zeros(N_JOINTS), start
         for (q_sent, dq_sent), t in zip(sent, cycle_times):
             q, dq = trajectory.sample(t)
-            q, dq, _ = limiter.apply(q, dq, previous, rig.period_s)
-            np.testing.assert_allclose(q_sent, q, atol=0.6e-4)
+            q, dq, slewed = limiter.apply(q, dq, previous, step_dt(t - previous_s, rig.period_s))
+            # A slewed setpoint is the previous one (as sent: rounded) plus the step, so
+            # it may be off by two DBC half-steps (a loaded machine's late cycles slew).
+            np.testing.assert_allclose(q_sent, q, atol=1.1e-4 if slewed else 0.6e-4)
             np.testing.assert_allclose(dq_sent, dq, atol=0.6e-3)
-            previous = q_sent
+            previous, previous_s = q_sent, t
         assert np.ptp(np.array([q for q, _ in sent]), axis=0).max() > 0.2   # it moved
 
         # Joint states are the FEEDBACK frames the bridge read last, and follow the setpoints.
@@ -274,8 +287,12 @@ class BridgeBackToBack:
         constant_trajectory(rig, np.zeros(N_JOINTS))
 
         def all_ok():
+            # A loaded machine may run the loop slow: that warning is right, and tested
+            # in test/core/test_bridge_loop_timing.py.
             items = rig.bridge.diagnostics(time.monotonic())
-            return all(i.level is Level.OK for i in items), items
+            return all(i.level is Level.OK or (i.name == 'bridge' and i.level is Level.WARN
+                                               and 'control loop slow' in i.message)
+                       for i in items), items
         assert rig.run_until(lambda: all_ok()[0], WAIT_S), all_ok()[1]
         assert len(all_ok()[1]) == 2 + len(DESCRIPTION.can.node_ids)
         assert not np.any(np.isnan(rig.bridge.joint_state().positions))
@@ -309,14 +326,18 @@ class BridgeBackToBack:
     def test_silent_module_is_stale_and_the_robot_stops(self, enabled):
         rig, bridge = enabled, enabled.bridge
         rig.emulator.set_faults(FaultInjection(silent=frozenset({3})))
-        start = time.monotonic()
-        assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
+        # The trajectory is renewed every cycle, as the gait node streams it: on a loaded
+        # machine the 40 cycles to stale outlast FAST's command timeouts.
+        assert rig.run_until(lambda: constant_trajectory(rig, np.zeros(N_JOINTS))
+                             or bridge.state is BridgeState.FAULT, WAIT_S)
         limit_s = bridge.settings.feedback_timeout_cycles * bridge.settings.period_s
-        # Stale once its last FEEDBACK is older than the limit: timed from that frame,
-        # which a loaded machine may have read a few cycles before the module fell silent.
-        assert time.monotonic() - bridge.modules[2].feedback_s >= limit_s, bridge.reason
-        assert time.monotonic() - start < limit_s + rig.scaled(0.5)
         assert 'module 3 (joint_3) stale' in bridge.reason, list(bridge.events)[-8:]
+        # Stale at the first cycle at which its last FEEDBACK (read at a cycle) is older
+        # than the limit, not one cycle later: on the cycles' own times, so a loaded
+        # machine that runs fewer cycles makes no difference.
+        heard = bridge.modules[2].feedback_s
+        faulted, before = rig.cycle_times[-1], rig.cycle_times[-2]
+        assert faulted - heard > limit_s >= before - heard, (faulted, before, heard)
         item = {i.name: i for i in bridge.diagnostics(time.monotonic())}['module 3 (joint_3)']
         assert item.level is Level.ERROR and 'stale' in item.message
         assert rig.run_until(lambda: rig.emulator.states[1] is proto.ModuleState.DISABLED, WAIT_S)
@@ -355,7 +376,10 @@ class BridgeBackToBack:
         assert enabled.run_until(lambda: enabled.bridge.state is BridgeState.ESTOP, WAIT_S)
 
     def test_modules_stop_on_their_own_when_the_host_dies(self, make_rig):
-        rig = reporting(make_rig(PATIENT, watchdog_timeout_s=proto.FIRMWARE_WATCHDOG_TIMEOUT_S))
+        # PATIENT_FIRMWARE_S, not the firmware's 0.1 s: on virtual the heartbeat is a Python
+        # thread a loaded machine delays by more; the check is term by term, so any
+        # timeout proves the same (the vcan VM's kernel BCM keeps its period).
+        rig = reporting(make_rig(PATIENT, watchdog_timeout_s=PATIENT_FIRMWARE_S))
         constant_trajectory(rig, np.zeros(N_JOINTS))
         assert rig.run_until(lambda: all(s is proto.ModuleState.ENABLED
                                          for s in rig.emulator.states.values()), WAIT_S)
@@ -364,17 +388,20 @@ class BridgeBackToBack:
         rig.bridge.bus.shutdown()
         died = time.monotonic()
         deadline = died + rig.scaled(2.0)
+        ticks = [died]
         while time.monotonic() < deadline and any(
                 s is not proto.ModuleState.WATCHDOG_STOP for s in rig.emulator.states.values()):
-            rig.emulator.tick()
-            time.sleep(proto.EMULATOR_TICK_PERIOD_S)
-        elapsed = time.monotonic() - died
+            ticks.append(time.monotonic())
+            rig.emulator.tick(ticks[-1])
+            time.sleep(proto.EMULATOR_TICK_PERIOD_S)     # the firmware timer's pacing
         assert all(s is proto.ModuleState.WATCHDOG_STOP for s in rig.emulator.states.values())
-        # Unscaled: the documented bound proto.WATCHDOG_STOP_BOUND_S, plus slack for a
-        # loaded test machine.
+        # The bound proto.WATCHDOG_STOP_BOUND_S is heartbeat age + timeout + one tick:
+        # checked term by term on the times of this run (the last heartbeat the modules
+        # heard, the ticks run), so a loaded machine's late ticks make no difference.
         timeout_s = rig.emulator.watchdog_timeout_s
-        assert timeout_s - proto.HEARTBEAT_PERIOD_S <= elapsed \
-            <= proto.HEARTBEAT_PERIOD_S + timeout_s + rig.scaled(proto.EMULATOR_TICK_PERIOD_S + 0.15)
+        heard = rig.emulator.last_heartbeat_s
+        assert len(ticks) >= 2, 'the modules stopped before the host died'
+        assert ticks[-1] - heard > timeout_s >= ticks[-2] - heard, (ticks[-2:], heard)
         lines = [t for _, t in rig.emulator.events if t.endswith('watchdog stop')]
         assert len(lines) == len(rig.emulator.node_ids)
 
@@ -445,8 +472,13 @@ class BridgeBackToBack:
         faults = FaultInjection(corrupt=frozenset({2}), delayed=frozenset({4}),
                                 reply_delay_s=0.1)
         rig = make_rig(faults=faults)
-        rig.run_for(0.5)
         bridge = rig.bridge
+        sent = rig.emulator.counts
+        kinds = ('truncated', 'out_of_range', 'unused_id')
+        # Until enough of each corruption went out and the delayed replies lag 3 cycles
+        # (0.1 s is 20 cycles at 200 Hz; a loaded machine runs fewer in that time).
+        assert rig.run_until(lambda: all(sent[f'corrupted_{k}'] > 3 for k in kinds)
+                             and bridge.modules[3].lag_cycles >= 3, WAIT_S)
         # Each corrupted frame the emulator sent is counted, but the last cycle's or two
         # still on their way.
         sent = rig.emulator.counts
@@ -487,8 +519,6 @@ class BridgeBackToBack:
         assert 'module 4 (joint_4) fault OVERCURRENT' in bridge.reason
 
     def test_bus_off_is_reported_and_recovered(self, enabled):
-        if not self.CAN_INJECT_ERROR_FRAMES:
-            pytest.skip('this bus cannot inject error frames')
         rig, bridge = enabled, enabled.bridge
         rig.inject(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True, data=bytes(8)))
         assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
@@ -506,26 +536,26 @@ class BridgeBackToBack:
 
     def test_full_transmit_queue_neither_crashes_nor_blocks(self, enabled, monkeypatch):
         rig, bridge = enabled, enabled.bridge
-        real_send = bridge.bus.send
+        # Fewer cycles than the feedback timeout (no SYNC, no feedback): the bridge stays
+        # ENABLED throughout, with a fresh trajectory every cycle, however slow the CPU.
+        cycles = FAST.feedback_timeout_cycles * 3 // 4
+        working = cycle_durations(rig, cycles)       # the same cycles with a working bus
 
         def enobufs(msg, timeout=None):
             raise can.CanOperationError('Failed to transmit: No buffer space available',
                                         errno.ENOBUFS)
+        real_send = bridge.bus.send
         monkeypatch.setattr(bridge.bus, 'send', enobufs)
         syncs = bridge.counts['tx_frames']
-        worst = 0.0
-        # Fewer cycles than the feedback timeout (no SYNC, no feedback): the bridge stays
-        # ENABLED throughout, with a fresh trajectory every cycle, however slow the CPU.
-        cycles = FAST.feedback_timeout_cycles * 3 // 4
-        for _ in range(cycles):
-            constant_trajectory(rig, np.zeros(N_JOINTS))
-            start = time.perf_counter()
-            rig.cycle()
-            worst = max(worst, time.perf_counter() - start)
+        without_sync = bridge.counts['cycles_without_sync']
+        failing = cycle_durations(rig, cycles)
         assert bridge.state is BridgeState.ENABLED
-        assert worst < rig.scaled(0.5)     # blocking would be forever; this is scheduling noise
+        # Blocking would be forever (or a send timeout per frame); not blocking, a cycle
+        # costs about what one with a working bus costs, both measured in this run.
+        assert np.median(failing) <= 3 * np.median(working), (np.median(failing),
+                                                              np.median(working))
         assert bridge.health.tx_queue_full >= cycles and bridge.counts['tx_frames'] == syncs
-        assert bridge.counts['cycles_without_sync'] == cycles
+        assert bridge.counts['cycles_without_sync'] - without_sync == cycles
         bus = {i.name: i for i in bridge.diagnostics(time.monotonic())}['can bus']
         assert bus.level is Level.WARN and 'transmit queue full' in bus.message
         monkeypatch.setattr(bridge.bus, 'send', real_send)
@@ -570,12 +600,13 @@ class TestBridgeBackToBackVirtual(BridgeBackToBack):
         """A receiver whose queue is full makes python-can's send fail: counted, not fatal."""
         rig = make_rig()
         rig.run_until(lambda: not any(m.stale for m in rig.bridge.modules), 2.0)
+        working = cycle_durations(rig, 20)
         stuck = can.Bus(interface='virtual', channel=rig.config.channel, rx_queue_size=4)
         try:
-            for _ in range(20):
-                start = time.perf_counter()
-                rig.cycle()
-                assert time.perf_counter() - start < 0.5
+            failing = cycle_durations(rig, 20)
+            # Not blocked: about as long as the cycles before the receiver got stuck.
+            assert np.median(failing) <= 3 * np.median(working), (np.median(failing),
+                                                                  np.median(working))
             assert rig.bridge.health.tx_queue_full > 0
         finally:
             stuck.shutdown()

@@ -32,10 +32,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from sensor_msgs.msg import JointState
+from stack_probe import StackProbe
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
@@ -190,35 +190,19 @@ def stack(root_conftest, vcan_ros_settings, tmp_path_factory):
             os.kill(pid, signal.SIGKILL)
 
 
-class Probe:
+class Probe(StackProbe):
     """What the test's ROS node sees: joint states, the gait's trajectory, diagnostics."""
 
     def __init__(self, ros_node, stack: Stack):
-        self.node = ros_node
+        def starter_alive(what: str) -> None:
+            assert stack.starter.proc.poll() is None, \
+                f'the starter ended while waiting for {what}{stack.log_tails()}'
+
+        super().__init__(ros_node, stack.log_tails, WAIT_S, starter_alive)
         self.stack = stack
-        self.joint_states = ros_node.collect(JointState, interface.JOINT_STATES_TOPIC,
-                                             qos=qos_profile_sensor_data)
         self.trajectories = ros_node.collect(
             JointTrajectory, interface.TRAJECTORY_TOPIC,
             qos=QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
-        self.statuses: dict[str, DiagnosticStatus] = {}
-        ros_node.create_subscription(DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
-                                     lambda msg: self.statuses.update(
-                                         {s.name: s for s in msg.status}), 50)
-
-    def values(self, name: str) -> dict:
-        return {kv.key: kv.value for kv in self.statuses[name].values}
-
-    def wait(self, predicate, what: str, timeout: float = WAIT_S) -> None:
-        def holds():
-            assert self.stack.starter.proc.poll() is None, \
-                f'the starter ended while waiting for {what}{self.stack.log_tails()}'
-            try:
-                return predicate()
-            except KeyError:     # a status not received yet
-                return False
-        assert self.node.spin_until(holds, timeout), \
-            f'{what} (within {timeout} s){self.stack.log_tails()}'
 
     def call(self, service: str, value: bool):
         return self.node.call(SetBool, service, SetBool.Request(data=value), timeout=WAIT_S)
@@ -302,8 +286,7 @@ def test_joint_states_follow_the_gait_after_enabling(stack, probe):
 
     # All nine modules, the head (no joint) included, report OK and ENABLED to the bridge.
     for name in ('bridge_node: bridge', f'bridge_node: module {NODE_IDS[-1]} (head)'):
-        probe.statuses.pop(name, None)
-        probe.wait(lambda name=name: name in probe.statuses, f'a new {name!r}')
+        probe.wait_for_new_diagnostics(name)
     for k, node in enumerate(NODE_IDS):
         label = f'module {node} ({JOINT_NAMES[k]})' if k < N_JOINTS else f'module {node} (head)'
         status = probe.statuses[f'bridge_node: {label}']

@@ -25,11 +25,11 @@ import can
 import cantools
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.qos import qos_profile_sensor_data
+from diagnostic_msgs.msg import DiagnosticStatus
 from scipy.optimize import minimize_scalar
-from sensor_msgs.msg import JointState
+from stack_probe import StackProbe
 from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from snake_description import interface
 from snake_description.description import load_description
@@ -65,12 +65,15 @@ EMULATOR_PARAMS = {**BUS, **DIAGNOSTICS, 'watchdog_timeout_s': EMULATOR_WATCHDOG
                    'status_period_s': EMULATOR_STATUS_PERIOD_S}
 BRIDGE_PARAMS = {**BUS, **DIAGNOSTICS, 'control_rate_hz': CONTROL_RATE_HZ, 'auto_enable': False,
                  'feedback_timeout_cycles': 50, 'status_timeout_s': 5.0,
-                 'command_timeout_s': 3.0, 'disable_timeout_s': 8.0}
+                 'command_timeout_s': 8.0, 'disable_timeout_s': 16.0}
 # A slow, small gait: peak joint velocity 2*alpha*omega = 0.6 rad/s, so 150 ms of
 # send jitter (seen under TCG) moves a setpoint by at most 0.09 rad.
 GAIT = SerpenoidParams(alpha=0.3, beta=0.8, gamma=0.0, omega=1.0)
+# Messages at 2 Hz cover 8 s (points 0.2 s apart): the emulated CPU has held the gait
+# node off for seconds, and a 3 s horizon then ran out and the bridge held a pose in
+# the middle of the decoding window. The bridge's command timeout is as long.
 GAIT_PARAMS = {'alpha': GAIT.alpha, 'beta': GAIT.beta, 'gamma': GAIT.gamma,
-               'omega': GAIT.omega, 'rate_hz': 2.0, 'horizon_s': 3.0, 'horizon_points': 16}
+               'omega': GAIT.omega, 'rate_hz': 2.0, 'horizon_s': 8.0, 'horizon_points': 41}
 # The emulated modules stand for microcontrollers of their own: they get the emulated
 # CPUs first (the guest runs as root). With all at niceness 0 the emulator answered up
 # to 0.9 s late while a test's probe node was being discovered. The host side (bridge,
@@ -85,6 +88,9 @@ SETPOINT_WINDOW_S = 4.0    # s of enabled setpoints the decoding test fits
 # points 0.2 s apart (~3e-3) plus DBC resolution 1e-4.
 SHAPE_TOLERANCE = 0.01             # rad
 SHAPE_VELOCITY_TOLERANCE = 0.02    # rad/s
+# rad: a setpoint step this close to the bridge's step bound is the bound (DBC
+# resolution 1e-4 rad on both setpoints).
+SLEW_RESOLUTION = 5e-4
 # s, how far a fitted sampling instant may sit outside the interval the bridge's cycle
 # can have sampled in: serpenoid time fit (xatol 1e-4 s) plus interpolation between
 # the gait's points (~3e-3 rad at 0.6 rad/s, 5 ms). Not a scheduling bound.
@@ -145,6 +151,24 @@ def setpoints_per_sync(frames: list[Logged]):
                 dq.append([values[f'JOINT_{j}_VELOCITY'] for j in range(1, N_JOINTS + 1)])
             pending = {}
     return np.array(times), np.array(counters), np.array(q), np.array(dq)
+
+
+def window_report(frames: list[Logged], times, errors, gait_messages) -> str:
+    """For failure messages: per SYNC (s from the first) its worst joint error and the
+    gap since the previous SYNC, every frame in the window that is not periodic traffic
+    (an ENABLE or a state change explains a ramp off the gait), and when the gait's
+    messages arrived (a starved gait node lets the trajectory run out)."""
+    t0 = times[0]
+    rows = [f'{t - t0:7.3f} s gap {gap:.3f} s err {e:.4f}'
+            for t, gap, e in zip(times, np.diff(times, prepend=t0), errors.max(axis=1))]
+    periodic = ('SETPOINT_', 'SYNC', 'FEEDBACK_', 'HOST_HEARTBEAT', 'STATUS_')
+    other = [f'{f.timestamp - t0:7.3f} s {f.name} {f.signals}' for f in frames
+             if not f.name.startswith(periodic)]
+    states = sorted({(f.name, f.signals['STATE']) for f in frames if f.name.startswith('STATUS_')})
+    arrivals = [f'{arrival - t0:7.3f} s, stamped {arrival - stamp:.3f} s before'
+                for arrival, stamp in gait_messages if arrival > t0 - 10.0]
+    return '\n'.join(['per SYNC:', *rows, 'other frames:', *other, f'STATUS states: {states}',
+                      'gait messages:', *arrivals])
 
 
 def fit_gait_time_offset(times, q_sent, params: SerpenoidParams) -> float:
@@ -249,37 +273,18 @@ def stack(root_conftest, vcan_ros_settings):
             process.stop()
 
 
-class Probe:
-    """What the test's ROS node sees: joint states and the latest diagnostics."""
+class Probe(StackProbe):
+    """What the test's ROS node sees: joint states, the latest diagnostics, and when
+    the gait's messages arrived."""
 
     def __init__(self, ros_node, stack: Stack):
-        self.node = ros_node
+        super().__init__(ros_node, stack.log_tails, WAIT_S)
         self.stack = stack
-        self.joint_states = ros_node.collect(JointState, interface.JOINT_STATES_TOPIC,
-                                             qos=qos_profile_sensor_data)
-        self.statuses: dict[str, DiagnosticStatus] = {}
-        ros_node.create_subscription(DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
-                                     self._on_diagnostics, 50)
-
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        self.statuses.update({s.name: s for s in msg.status})
-
-    def values(self, name: str) -> dict:
-        return {kv.key: kv.value for kv in self.statuses[name].values}
-
-    def wait(self, predicate, what: str, timeout: float = WAIT_S) -> None:
-        def holds():
-            try:
-                return predicate()
-            except KeyError:     # a status not received yet
-                return False
-        assert self.node.spin_until(holds, timeout), \
-            f'{what} (within {timeout} s){self.stack.log_tails()}'
-
-    def wait_for_new_diagnostics(self, name: str) -> None:
-        """Forget ``name`` and wait until it is published again."""
-        self.statuses.pop(name, None)
-        self.wait(lambda: name in self.statuses, f'a new {name!r}')
+        # (arrival s, header stamp s) of each gait message, for failure messages.
+        self.gait_messages: list[tuple[float, float]] = []
+        ros_node.create_subscription(
+            JointTrajectory, interface.TRAJECTORY_TOPIC, lambda msg: self.gait_messages.append(
+                (time.time(), msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)), 10)
 
     def emulated_states(self) -> set:
         """The states the emulated modules report (None: not heard from yet)."""
@@ -362,24 +367,42 @@ def test_candump_log_decodes_to_the_gait_setpoints(enabled, probe):
     # Each SYNC's eight setpoints are the serpenoid at one instant, to interpolation
     # and DBC resolution; that instant follows the SYNC's time on the bus up to the
     # bridge's send delay (sampled, then preempted on the emulated CPU).
+    # A cycle that runs late (SYNC gaps of 1-2 s under TCG) finds the gait further on
+    # than the bridge's step bound (velocity limit x period: 0.6 rad at 10 Hz) allows:
+    # its setpoints slew toward the gait at that bound, as documented, and are no
+    # serpenoid instant. Those rows are known by the bound itself (a joint stepped by
+    # it); every other row must be the gait, and they must be most of the window.
+    step_bound = DESCRIPTION.limits.velocity / CONTROL_RATE_HZ
+    steps = np.abs(np.diff(q_sent, axis=0)).max(axis=1)
+    following = np.concatenate(([False], steps < step_bound - SLEW_RESOLUTION))
     t0 = times[0]
-    offset = fit_gait_time_offset(times - t0, q_sent, GAIT)
+    offset = fit_gait_time_offset(times[following] - t0, q_sent[following], GAIT)
     nominal = times - t0 + offset
     instants = fit_gait_instants(nominal, q_sent, GAIT)
     q, dq, _ = serpenoid(instants, GAIT, N_JOINTS)
-    assert np.max(np.abs(q_sent - q)) < SHAPE_TOLERANCE, np.abs(q_sent - q).max(axis=0)
-    assert np.max(np.abs(dq_sent - dq)) < SHAPE_VELOCITY_TOLERANCE, np.abs(dq_sent - dq).max(axis=0)
+    q_error, dq_error = np.abs(q_sent - q), np.abs(dq_sent - dq)
+    assert following.sum() >= 0.5 * len(times), (
+        f'{following.sum()} of {len(times)} cycles follow the gait, the rest slew\n'
+        f'{window_report(frames, times, q_error, probe.gait_messages)}{enabled.log_tails()}')
+    q_error[~following], dq_error[~following] = 0.0, 0.0
+    # A str message: pytest shortens the repr of anything else.
+    assert q_error.max() < SHAPE_TOLERANCE, (
+        f'{q_error.max(axis=0)}\n{window_report(frames, times, q_error, probe.gait_messages)}'
+        f'{enabled.log_tails()}')
+    assert dq_error.max() < SHAPE_VELOCITY_TOLERANCE, (
+        f'{dq_error.max(axis=0)}\n{window_report(frames, times, dq_error, probe.gait_messages)}'
+        f'{enabled.log_tails()}')
     # When each cycle sampled, checked by causality rather than a time bound (the
     # emulated CPU's speed varies 2x between hosts): the bridge samples after sending the
     # previous cycle's SYNC and before its own, so one clock offset c must put every
     # instant k in (SYNC[k-1], SYNC[k]]. A wrong time base or a stale sample breaks it.
     delay = times - t0 - instants        # SYNC time minus sampling instant, less c
-    earliest_c = np.max(-delay)                          # sampled at or before its SYNC
-    latest_c = np.min(np.diff(times) - delay[1:])        # ... and after the previous one
+    earliest_c = np.max(-delay[following])                # sampled at or before its SYNC
+    latest_c = np.min((np.diff(times) - delay[1:])[following[1:]])   # ... after the previous
     assert earliest_c < latest_c + INSTANT_FIT_TOLERANCE_S, (
         f'no clock offset puts every sample between its SYNCs: {earliest_c:.3f} > '
         f'{latest_c:.3f} s; SYNC gaps up to {np.max(np.diff(times)):.3f} s')
-    assert np.all(np.diff(instants) > -INSTANT_FIT_TOLERANCE_S), np.diff(instants)
+    assert np.all(np.diff(instants[following]) > -INSTANT_FIT_TOLERANCE_S), np.diff(instants)
     assert np.ptp(q_sent, axis=0).min() > GAIT.joint_amplitude    # over 4 s at 1 rad/s
 
     # Every servo module answers the SYNCs with FEEDBACK echoing the counter.

@@ -19,6 +19,7 @@ import collections
 import dataclasses
 import enum
 import math
+from typing import Callable
 
 import can
 import numpy as np
@@ -35,7 +36,18 @@ from .canbus import (
     start_periodic,
 )
 from .diagnostics import DiagnosticItem, Level, item
-from .trajectory import SetpointLimiter, Trajectory, TrajectoryRejected, make_trajectory
+from .loop_rate import RATE_WARN_FRACTION, LoopRate, RateFigures
+from .trajectory import (
+    MAX_TRAJECTORY_POINTS,
+    SetpointLimiter,
+    TooManyPoints,
+    Trajectory,
+    TrajectoryRejected,
+    check_point_count,
+    make_trajectory,
+    step_dt,
+)
+from .trajectory_intake import TrajectoryIntake
 
 
 class BridgeState(enum.Enum):
@@ -51,6 +63,20 @@ MOVING = (BridgeState.ENABLED, BridgeState.HOLDING)
 # normal (answers are read at the next cycle); two happen when a loaded host runs
 # two cycles back to back.
 LATE_FEEDBACK_CYCLES = 2
+# FEEDBACK STATEs that stop the robot only once the module's STATUS says so (STATUS is
+# authoritative, as a CANopen EMCY is): the module sends STATUS at once on a state
+# change, so a real one is confirmed within a cycle; a corrupted FEEDBACK is not.
+UNCONFIRMED_FEEDBACK_STATES = (proto.ModuleState.FAULT, proto.ModuleState.DISABLED,
+                               proto.ModuleState.WATCHDOG_STOP)
+# A trajectory whose header stamp is this far from its arrival (s, either way) is
+# followed as stamped (a future one waits, a past one is mostly over), but warned about
+# at most once per STAMP_WARN_PERIOD_S and counted: it is a clock mismatch, not a plan.
+STAMP_SKEW_WARN_S = 1.0
+STAMP_WARN_PERIOD_S = 1.0
+FAULT_TEXT = {proto.FaultCode.OVERCURRENT: 'motor over-current',
+              proto.FaultCode.OVERTEMPERATURE: 'over-temperature',
+              proto.FaultCode.UNDERVOLTAGE: 'bus under-voltage',
+              proto.FaultCode.ENCODER: 'encoder failure'}
 HOST_STATE = {BridgeState.DISABLED: proto.HostState.DISABLED,
               BridgeState.ENABLED: proto.HostState.ENABLED,
               BridgeState.HOLDING: proto.HostState.ENABLED,
@@ -106,14 +132,42 @@ class ModuleTrack:
     # cycle share a time stamp, and a STATUS sent on a state change may follow the
     # FEEDBACK that still showed the old state.
     reported_state: proto.ModuleState | None = None
+    # A FEEDBACK STATE (UNCONFIRMED_FEEDBACK_STATES) its STATUS has not confirmed yet.
+    unconfirmed_state: proto.ModuleState | None = None
+    unconfirmed_reports: int = 0
 
     @property
     def label(self) -> str:
         return f'module {self.node_id} ({self.joint or "head"})'
 
     @property
+    def faulted(self) -> bool:
+        return self.fault_code is not proto.FaultCode.NONE \
+            or self.reported_state is proto.ModuleState.FAULT
+
+    @property
+    def fault_text(self) -> str:
+        """What the fault is, e.g. ``fault OVERCURRENT (motor over-current)``."""
+        code = self.fault_code
+        if code is proto.FaultCode.NONE:
+            return 'fault: STATUS reports state FAULT without a fault code'
+        return f'fault {code.name} ({FAULT_TEXT.get(code, "unknown")})'
+
+    @property
     def fault_code(self) -> proto.FaultCode:
         return self.status.fault_code if self.status else proto.FaultCode.NONE
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajectoryJob:
+    """A received trajectory message, to be prepared off the control loop.
+
+    fields: () -> (joint names, times s, positions rows, velocities rows, stamp s or
+    None), the message conversion (conversions.trajectory_fields_from_cdr);
+    received_s: s, node clock, when it arrived (its start if the stamp is zero).
+    """
+    fields: Callable[[], tuple]
+    received_s: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,6 +193,9 @@ class BridgeCore(ClosedOnExit):
         self.protocol = proto.Protocol.for_description(description)
         self.joint_names = tuple(description.joint_names)
         self.limiter = SetpointLimiter(description.limits.position, description.limits.velocity)
+        self.feedback_bounds = proto.FeedbackBounds.for_limits(description.limits.position,
+                                                               description.limits.velocity)
+        self._syncs_sent = 0
         self.health = BusHealth()
         self.modules = [ModuleTrack(node, self.joint_names[k] if k < len(self.joint_names)
                                     else None)
@@ -153,13 +210,19 @@ class BridgeCore(ClosedOnExit):
         self._last_command_s = -math.inf
         self._enabled_s = -math.inf
         self._setpoint_q: np.ndarray | None = None     # rad, the last setpoints sent
+        self._setpoint_s = -math.inf                   # s, when they were sent
+        self.loop_rate = LoopRate()
+        self._rate: RateFigures | None = None          # the last diagnostics window
         self.last_setpoints: tuple[np.ndarray, np.ndarray] | None = None
         self._last_sync = -1                          # counter of the last SYNC sent
         self._estop_sent_s = -math.inf
         self._retry: dict[int, can.Message] = {}      # id -> frame that must still go out
         self.counts = collections.Counter()
         self.last_rejection = ''
+        self._new_rejections: collections.deque[str] = collections.deque(maxlen=16)
         self.last_rx_error = ''
+        self.last_stamp_skew_s = 0.0                  # s, stamp - arrival of the last skewed one
+        self._stamp_warned_s = -math.inf
         self._bits_seen = 0
         self._diag_mark: _Mark | None = None
         self._closed = False
@@ -168,6 +231,7 @@ class BridgeCore(ClosedOnExit):
             bus, self.protocol.heartbeat_frame(proto.HostState.DISABLED),
             proto.HEARTBEAT_PERIOD_S, self.health)
         self.notifier = can.Notifier(bus, [self.rx], timeout=0.05)
+        self.intake = TrajectoryIntake(self._prepare)
 
     @classmethod
     def open(cls, config: BusConfig, description, settings: BridgeSettings | None = None):
@@ -181,20 +245,70 @@ class BridgeCore(ClosedOnExit):
 
     # -- commands ---------------------------------------------------------------------------
     def set_trajectory(self, joint_names, times_s, positions, velocities, start_s: float,
-                       now_s: float) -> Trajectory:
-        """Accept a trajectory (see trajectory.make_trajectory); raises TrajectoryRejected.
+                       now_s: float, max_points: int | None = None) -> Trajectory:
+        """Accept a trajectory at once (see trajectory.make_trajectory); raises
+        TrajectoryRejected. A rejected trajectory changes nothing and feeds no watchdog.
 
-        A rejected trajectory changes nothing and feeds no watchdog.
+        The in-process API (tests, benchmarks: arrays, no message to convert), so no
+        point bound unless ``max_points``; the node uses :meth:`receive_trajectory`,
+        which bounds messages to MAX_TRAJECTORY_POINTS and prepares them off the loop.
         """
         try:
             trajectory = make_trajectory(joint_names, times_s, positions, velocities, start_s,
-                                         self.joint_names)
+                                         self.joint_names, max_points)
         except TrajectoryRejected as exc:
-            # No event: the node logs the reason, throttled (a bad publisher repeats).
-            self.counts['trajectories_rejected'] += 1
-            self.last_rejection = str(exc)
+            self._rejected(exc)
             raise
+        return self._accept(trajectory, now_s)
+
+    def receive_trajectory(self, point_count: int, fields: Callable[[], tuple],
+                           received_s: float) -> str | None:
+        """A trajectory message arrived (the subscription callback): checked for its size
+        at once, converted and validated on the intake thread, applied by the next
+        :meth:`step`. Returns the reason if it is rejected at once, else None.
+
+        point_count: its points, read without converting it (conversions.
+        trajectory_point_count); fields: the conversion, see :class:`TrajectoryJob`.
+        """
+        try:
+            check_point_count(point_count)
+        except TooManyPoints as exc:
+            self._rejected(exc)
+            return str(exc)
+        self.intake.submit(TrajectoryJob(fields, received_s))
+        return None
+
+    def _prepare(self, job: TrajectoryJob) -> Trajectory:
+        """On the intake thread: the message's conversion and validation."""
+        names, times, positions, velocities, stamp = job.fields()
+        return make_trajectory(names, times, positions, velocities,
+                               job.received_s if stamp is None else stamp, self.joint_names)
+
+    def take_rejections(self) -> list[str]:
+        """Reasons of the trajectories rejected since the last call (for the node's log)."""
+        reasons = list(self._new_rejections)
+        self._new_rejections.clear()
+        return reasons
+
+    def _rejected(self, exc: TrajectoryRejected) -> None:
+        # No event: the node logs the reason, throttled (a bad publisher repeats).
+        self.counts['trajectories_rejected'] += 1
+        if isinstance(exc, TooManyPoints):
+            self.counts['trajectories_too_long'] += 1
+        self.last_rejection = str(exc)
+        self._new_rejections.append(str(exc))
+
+    def _accept(self, trajectory: Trajectory, now_s: float) -> Trajectory:
         self.counts['trajectories_accepted'] += 1
+        skew = trajectory.start_s - now_s
+        if abs(skew) > STAMP_SKEW_WARN_S:
+            self.counts['stamps_skewed'] += 1
+            self.last_stamp_skew_s = skew
+            if now_s - self._stamp_warned_s >= STAMP_WARN_PERIOD_S:
+                self._stamp_warned_s = now_s
+                self._event(Level.WARN, f'trajectory header stamp {skew:+.3g} s from its '
+                                        f'arrival (more than {STAMP_SKEW_WARN_S:g} s): clocks '
+                                        f'differ? ({self.counts["stamps_skewed"]} so far)')
         self._trajectory = trajectory
         self._last_command_s = now_s
         if self.state is BridgeState.HOLDING:
@@ -242,6 +356,12 @@ class BridgeCore(ClosedOnExit):
     def step(self, now_s: float) -> bool:
         """One control cycle at ``now_s`` (s); True if new feedback arrived."""
         self.counts['cycles'] += 1
+        self.loop_rate.tick(now_s)
+        for job, result in self.intake.take():
+            if isinstance(result, TrajectoryRejected):
+                self._rejected(result)
+            else:
+                self._accept(result, job.received_s)
         new_feedback = self._drain(now_s)
         self._watch(now_s)
         for frame_id in sorted(self._retry):
@@ -262,12 +382,16 @@ class BridgeCore(ClosedOnExit):
             q, dq = self._trajectory.sample(now_s)
         else:
             q, dq = self._setpoint_q, np.zeros(len(self.joint_names))
-        q, dq, clamped = self.limiter.apply(q, dq, self._setpoint_q, self.settings.period_s)
+        # The step bound covers the time since the last setpoint (bounded, see step_dt):
+        # with the nominal period a slow loop would shrink the gait.
+        dt = step_dt(now_s - self._setpoint_s, self.settings.period_s)
+        q, dq, clamped = self.limiter.apply(q, dq, self._setpoint_q, dt)
         self.counts['setpoint_clamps'] += clamped
         if not all(self._send(f, retry=False) for f in self.protocol.setpoint_frames(q, dq)):
             self.counts['cycles_without_sync'] += 1
             return False
         self._setpoint_q = q
+        self._setpoint_s = now_s
         self.last_setpoints = (q, dq)
         return True
 
@@ -275,6 +399,7 @@ class BridgeCore(ClosedOnExit):
         counter = (self._last_sync + 1) % 256
         if self._send(self.protocol.sync_frame(counter), retry=False):
             self._last_sync = counter
+            self._syncs_sent += 1
 
     def _send(self, frame: can.Message, retry: bool = True) -> bool:
         """Send without blocking; a failed command frame (``retry``) goes out next cycle."""
@@ -297,6 +422,11 @@ class BridgeCore(ClosedOnExit):
                 continue
             try:
                 record = self.protocol.decode(msg)
+                if isinstance(record, proto.Feedback):
+                    # A reply older than the feedback timeout would leave it stale anyway.
+                    self.feedback_bounds.check(record, self._last_sync, self._syncs_sent,
+                                               max(self.settings.feedback_timeout_cycles,
+                                                   LATE_FEEDBACK_CYCLES + 1))
             except proto.FrameError as exc:
                 self.counts[f'rx_{exc.kind.value}'] += 1
                 self.last_rx_error = str(exc)
@@ -310,7 +440,7 @@ class BridgeCore(ClosedOnExit):
         if isinstance(record, proto.Feedback):
             module = self._by_node[record.node_id]
             module.feedback, module.feedback_s = record, now_s
-            module.reported_state = record.state
+            self._feedback_state(module, record.state, now_s)
             module.feedback_frames += 1
             module.lag_cycles = (self._last_sync - record.sync_echo) % 256
             if module.lag_cycles > LATE_FEEDBACK_CYCLES:
@@ -320,11 +450,11 @@ class BridgeCore(ClosedOnExit):
             module = self._by_node[record.node_id]
             module.status, module.status_s = record, now_s
             module.reported_state = record.state
-            if record.fault_code is not proto.FaultCode.NONE \
-                    or record.state is proto.ModuleState.FAULT:
+            module.unconfirmed_state = None
+            if module.faulted:
                 # At once, not at the watchdog pass: a newer STATUS read in the same
                 # cycle would hide this report.
-                self._fault(now_s, f'{module.label} fault {record.fault_code.name}')
+                self._fault(now_s, f'{module.label} {module.fault_text}')
         elif isinstance(record, proto.Estop):
             if self.state is not BridgeState.ESTOP:
                 self.emergency_stop(now_s, 'ESTOP frame from another node on the bus')
@@ -333,6 +463,22 @@ class BridgeCore(ClosedOnExit):
         else:
             self.counts['rx_other_host_frames'] += 1
         return False
+
+    def _feedback_state(self, module: ModuleTrack, state: proto.ModuleState,
+                        now_s: float) -> None:
+        """FEEDBACK's STATE: a stop state the module's last STATUS does not show waits for
+        the STATUS that confirms it (see UNCONFIRMED_FEEDBACK_STATES)."""
+        confirmed = module.status.state if module.status else None
+        if state in UNCONFIRMED_FEEDBACK_STATES and state is not confirmed:
+            if module.unconfirmed_state is not state:
+                module.unconfirmed_reports += 1
+                self.counts['unconfirmed_state_reports'] += 1
+                self._event(Level.WARN, f'{module.label}: FEEDBACK says {state.name}, '
+                                        f'waiting for its STATUS to confirm')
+            module.unconfirmed_state = state
+            return
+        module.unconfirmed_state = None
+        module.reported_state = state
 
     def _on_bus_change(self, change: str | None, now_s: float) -> None:
         if change == 'bus-off':
@@ -364,9 +510,7 @@ class BridgeCore(ClosedOnExit):
         if self.state not in MOVING:
             return
         problems = [f'{m.label} stale' for m in self.modules if m.stale]
-        problems += [f'{m.label} fault {m.fault_code.name}' for m in self.modules
-                     if m.fault_code is not proto.FaultCode.NONE
-                     or m.reported_state is proto.ModuleState.FAULT]
+        problems += [f'{m.label} {m.fault_text}' for m in self.modules if m.faulted]
         grace_s = self.settings.feedback_timeout_cycles * self.settings.period_s
         if now_s - self._enabled_s > grace_s:
             if any(m.reported_state is proto.ModuleState.ESTOP for m in self.modules):
@@ -389,7 +533,7 @@ class BridgeCore(ClosedOnExit):
         return module.status_s if module.joint is None else module.feedback_s
 
     def _enable_blockers(self, now_s: float) -> list[str]:
-        blockers = [f'{m.label} {"silent" if m.stale else "fault " + m.fault_code.name}'
+        blockers = [f'{m.label} {"silent" if m.stale else m.fault_text}'
                     for m in self.modules if m.stale or m.fault_code is not proto.FaultCode.NONE]
         if self.health.state == 'bus-off':
             blockers.append('CAN bus-off')
@@ -401,6 +545,7 @@ class BridgeCore(ClosedOnExit):
         self._send(self.protocol.enable_frame(True))
         # Start from where the joints are: enabling never jumps.
         self._setpoint_q = np.array([m.feedback.position for m in self._servos])
+        self._setpoint_s = now_s
         self._enabled_s = now_s
         self._set_state(BridgeState.ENABLED, reason)
 
@@ -450,6 +595,7 @@ class BridgeCore(ClosedOnExit):
 
         Warnings about dropped or malformed frames cover the time since the previous call.
         """
+        self._rate = self.loop_rate.window()
         mark = self._diag_mark or _Mark(now_s, collections.Counter(), 0, 0)
         self._diag_mark = _Mark(now_s, collections.Counter(self.counts), self._bits_seen,
                                 self.health.tx_queue_full)
@@ -499,16 +645,36 @@ class BridgeCore(ClosedOnExit):
         level = {BridgeState.ENABLED: Level.OK, BridgeState.DISABLED: Level.OK,
                  BridgeState.HOLDING: Level.WARN, BridgeState.ESTOP: Level.ERROR,
                  BridgeState.FAULT: Level.ERROR}[self.state]
+        message = f'{self.state.value}: {self.reason}'
+        configured = self.settings.control_rate_hz
+        rate = self._rate or RateFigures(0, math.nan, 0.0, 0.0)
+        shortfall = rate.shortfall(configured)
+        # Only while the modules are driven: a slow loop then follows the gait late and
+        # jittery; disabled, it moves nothing (the keys still say how fast it runs).
+        if shortfall > 1.0 - RATE_WARN_FRACTION and self.state in MOVING:
+            level = max(level, Level.WARN)
+            message += (f'; control loop slow: {rate.rate_hz:.1f} Hz, {100 * shortfall:.0f} % '
+                        f'below the configured {configured:g} Hz (longest cycle '
+                        f'{1e3 * rate.longest_s:.1f} ms)')
         values = [('state', self.state.value), ('reason', self.reason),
-                  ('control_rate_hz', self.settings.control_rate_hz),
+                  ('control_rate_hz', configured),
+                  ('achieved_rate_hz', f'{rate.rate_hz:.1f}' if rate.cycles else ''),
+                  ('rate_shortfall_percent', f'{100 * shortfall:.1f}'),
+                  ('cycle_jitter_ms', f'{1e3 * rate.jitter_s:.2f}'),
+                  ('longest_cycle_ms', f'{1e3 * rate.longest_s:.1f}'),
                   ('cycles', counts['cycles']),
                   ('trajectories_accepted', counts['trajectories_accepted']),
                   ('trajectories_rejected', counts['trajectories_rejected']),
+                  ('trajectories_too_long', counts['trajectories_too_long']),
+                  ('trajectories_superseded', self.intake.superseded),
+                  ('max_trajectory_points', MAX_TRAJECTORY_POINTS),
                   ('last_rejection', self.last_rejection),
+                  ('stamps_skewed', counts['stamps_skewed']),
+                  ('last_stamp_skew_s', f'{self.last_stamp_skew_s:.3f}'),
                   ('setpoint_clamps', counts['setpoint_clamps']),
                   ('cycles_without_sync', counts['cycles_without_sync']),
                   ('command_age_s', f'{now_s - self._last_command_s:.3f}')]
-        return item('bridge', level, f'{self.state.value}: {self.reason}', 'bridge', values)
+        return item('bridge', level, message, 'bridge', values)
 
     def _module_item(self, m: ModuleTrack, now_s: float, hw: str) -> DiagnosticItem:
         heard = self._last_heard(m)
@@ -517,8 +683,8 @@ class BridgeCore(ClosedOnExit):
             level, message = Level.STALE, 'no frames received'
         elif m.stale:
             level, message = Level.ERROR, f'stale: silent for {now_s - heard:.3f} s'
-        elif m.fault_code is not proto.FaultCode.NONE or state is proto.ModuleState.FAULT:
-            level, message = Level.ERROR, f'fault {m.fault_code.name}'
+        elif m.faulted:
+            level, message = Level.ERROR, m.fault_text
         elif m.lag_cycles > LATE_FEEDBACK_CYCLES:
             level, message = Level.WARN, f'feedback late by {m.lag_cycles} cycles'
         else:
@@ -529,6 +695,9 @@ class BridgeCore(ClosedOnExit):
                   ('fault_code', m.fault_code.name), ('age_s', f'{now_s - heard:.3f}'),
                   ('feedback_lag_cycles', m.lag_cycles), ('late_replies', m.late_replies),
                   ('feedback_frames', m.feedback_frames),
+                  ('unconfirmed_state', m.unconfirmed_state.name if m.unconfirmed_state
+                   else ''),
+                  ('unconfirmed_state_reports', m.unconfirmed_reports),
                   ('position_rad', f'{fb.position:.4f}' if fb else ''),
                   ('velocity_rad_s', f'{fb.velocity:.3f}' if fb else ''),
                   ('torque_nm', f'{fb.torque:.3f}' if fb else ''),
@@ -542,6 +711,7 @@ class BridgeCore(ClosedOnExit):
         if self._closed:
             return
         self._closed = True
+        self.intake.close()
         if self.state in MOVING:
             send_without_blocking(self.bus, self.protocol.enable_frame(False), self.health)
         try:

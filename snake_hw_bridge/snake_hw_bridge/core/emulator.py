@@ -45,6 +45,12 @@ FAULTED_STATUS = {proto.FaultCode.OVERTEMPERATURE: ('temperature', 95.0),
 BODY_MODELS = ('servo', 'dynamics')
 DEFAULT_PHYSICS_RATE_HZ = 1000.0                 # Hz, the dynamics body's fixed step rate
 PHYSICS_RATE_RANGE_HZ = (100.0, 5000.0)          # Hz; above, one core cannot keep up
+# Answer latency: SYNC received (its bus time stamp) -> FEEDBACK sent, over the last
+# LATENCY_WINDOW SYNCs. Real firmware answers within a fraction of a millisecond; the
+# emulator's Notifier thread on a loaded host has been measured 96-350 ms late, so its
+# diagnostics say how late it is (WARN beyond one 200 Hz control period).
+LATENCY_WINDOW = 200
+LATENCY_WARN_S = 0.005
 
 
 def make_body(model: str, description, *, surface: str | None = None,
@@ -124,7 +130,7 @@ class EmulatorCore(ClosedOnExit):
                  clock=time.monotonic, servo: ServoParams | None = None,
                  watchdog_timeout_s: float = proto.FIRMWARE_WATCHDOG_TIMEOUT_S,
                  body: JointBody | None = None,
-                 status_period_s: float = proto.STATUS_PERIOD_S):
+                 status_period_s: float = proto.STATUS_PERIOD_S, wall_clock=time.time):
         if not (math.isfinite(status_period_s) and status_period_s > 0):
             raise ValueError(f'status_period_s must be > 0 s, got {status_period_s!r}')
         self.bus = bus
@@ -145,6 +151,8 @@ class EmulatorCore(ClosedOnExit):
         self.servos = body
         self.states = {node: proto.ModuleState.DISABLED for node in self.node_ids}
         self._clock = clock
+        self._wall_clock = wall_clock      # the clock of can.Message.timestamp (s, epoch)
+        self.latencies_s: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
         self._lock = threading.RLock()
         self.counts = collections.Counter()
         self.health = BusHealth()
@@ -166,6 +174,12 @@ class EmulatorCore(ClosedOnExit):
     def open(cls, config: BusConfig, description, faults: FaultInjection | None = None,
              **kwargs) -> EmulatorCore:
         return cls(open_bus(config), description, faults, **kwargs)
+
+    @property
+    def last_heartbeat_s(self) -> float:
+        """s (the emulator's clock) when the last host heartbeat arrived, -inf before."""
+        with self._lock:
+            return self._heartbeat_s
 
     def set_faults(self, faults: FaultInjection) -> None:
         """Change the injected faults (a cleared fault leaves the module disabled)."""
@@ -196,6 +210,8 @@ class EmulatorCore(ClosedOnExit):
                 self.counts['setpoint_frames'] += 1
             elif isinstance(record, proto.Sync):
                 self._on_sync(record.counter, now)
+                if msg.timestamp > 0:   # stamped by the bus on reception
+                    self.latencies_s.append(max(self._wall_clock() - msg.timestamp, 0.0))
             elif isinstance(record, proto.Enable):
                 self._on_enable(record.on, now)
             elif isinstance(record, proto.Estop):
@@ -345,7 +361,27 @@ class EmulatorCore(ClosedOnExit):
                                ('torque_nm', f'{self.servos.tau[k]:.3f}')]
                 items.append(item(f'module {node}', level, state.name, f'emulated node {node}',
                                   values))
-            return items
+            return [self._latency_item(), *items]
+
+    def _latency_item(self) -> DiagnosticItem:
+        """How late the emulator answers SYNC (the firmware's answer is immediate)."""
+        lat = sorted(self.latencies_s)
+        if not lat:
+            return item('module emulator', Level.OK, 'no SYNC answered yet', 'emulator',
+                        [('answer_latency_window', 0)])
+        mean, worst = sum(lat) / len(lat), lat[-1]
+        p95 = lat[min(len(lat) - 1, int(0.95 * len(lat)))]
+        level = Level.WARN if worst > LATENCY_WARN_S else Level.OK
+        message = (f'answers SYNC {1e3 * mean:.1f} ms late on average, {1e3 * worst:.1f} ms '
+                   f'at worst (last {len(lat)} SYNCs)')
+        if level is Level.WARN:
+            message += f': slower than the firmware (beyond {1e3 * LATENCY_WARN_S:g} ms)'
+        values = [('answer_latency_window', len(lat)),
+                  ('answer_latency_last_ms', f'{1e3 * self.latencies_s[-1]:.2f}'),
+                  ('answer_latency_mean_ms', f'{1e3 * mean:.2f}'),
+                  ('answer_latency_p95_ms', f'{1e3 * p95:.2f}'),
+                  ('answer_latency_max_ms', f'{1e3 * worst:.2f}')]
+        return item('module emulator', level, message, 'emulator', values)
 
     def close(self) -> None:
         if self._closed:

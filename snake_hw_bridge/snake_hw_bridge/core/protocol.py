@@ -100,6 +100,7 @@ class FrameErrorKind(enum.Enum):
     WRONG_LENGTH = 'wrong_length'
     OUT_OF_RANGE = 'out_of_range'
     BAD_FORMAT = 'bad_format'      # extended id, remote or CAN FD frame
+    IMPLAUSIBLE = 'implausible'    # decodes, but no module could have sent it (FeedbackBounds)
 
 
 class FrameError(ValueError):
@@ -108,6 +109,14 @@ class FrameError(ValueError):
     def __init__(self, kind: FrameErrorKind, message: str):
         super().__init__(message)
         self.kind = kind
+
+
+# FEEDBACK plausibility (FeedbackBounds). A joint can sit a little past its stop
+# (compliance, encoder offset, the stop's own give), and its speed can exceed the
+# commanded limit under load (a falling link, the PD law's overshoot), but not by
+# these margins: a frame beyond them is noise that happened to pass the DBC ranges.
+FEEDBACK_POSITION_MARGIN_RAD = 0.1     # rad beyond the description's position_limit
+FEEDBACK_VELOCITY_FACTOR = 2.0         # x the description's velocity_limit
 
 
 class ProtocolError(ValueError):
@@ -156,6 +165,45 @@ class Enable:
 @dataclasses.dataclass(frozen=True)
 class Estop:
     source: EstopSource
+
+
+@dataclasses.dataclass(frozen=True)
+class FeedbackBounds:
+    """What a real module can report in FEEDBACK; the DBC's ranges are wider.
+
+    position_rad: |POSITION| bound, the mechanical stop (description
+    ``joints.position_limit``) plus FEEDBACK_POSITION_MARGIN_RAD. velocity_rad_s:
+    |VELOCITY| bound, FEEDBACK_VELOCITY_FACTOR x ``joints.velocity_limit``.
+    """
+    position_rad: float
+    velocity_rad_s: float
+
+    @classmethod
+    def for_limits(cls, position_limit: float, velocity_limit: float) -> FeedbackBounds:
+        return cls(position_limit + FEEDBACK_POSITION_MARGIN_RAD,
+                   FEEDBACK_VELOCITY_FACTOR * velocity_limit)
+
+    def check(self, feedback: Feedback, last_sync: int, syncs_sent: int, window: int) -> None:
+        """Raise FrameError(IMPLAUSIBLE) unless ``feedback`` could be a module's answer.
+
+        last_sync: SYNC_COUNTER of the last SYNC sent (-1 before the first);
+        syncs_sent: SYNCs sent so far; window: how many SYNCs back an answer may be
+        (the answered SYNC must be one of the last ``window`` + 1 sent).
+        """
+        name = f'FEEDBACK_{feedback.node_id}'
+        if abs(feedback.position) > self.position_rad:
+            raise FrameError(FrameErrorKind.IMPLAUSIBLE,
+                             f'{name}: POSITION {feedback.position:.4f} rad beyond the stop '
+                             f'+-{self.position_rad:.4f} rad')
+        if abs(feedback.velocity) > self.velocity_rad_s:
+            raise FrameError(FrameErrorKind.IMPLAUSIBLE,
+                             f'{name}: VELOCITY {feedback.velocity:.3f} rad/s beyond '
+                             f'+-{self.velocity_rad_s:.3f} rad/s')
+        lag = (last_sync - feedback.sync_echo) % 256
+        if last_sync < 0 or lag > min(window, syncs_sent - 1, 255):
+            raise FrameError(FrameErrorKind.IMPLAUSIBLE,
+                             f'{name}: SYNC_ECHO {feedback.sync_echo} answers no SYNC sent '
+                             f'recently (last {last_sync})')
 
 
 Decoded = Union[Feedback, Status, Setpoints, Sync, Heartbeat, Enable, Estop]

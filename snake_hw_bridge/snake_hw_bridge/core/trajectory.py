@@ -1,11 +1,13 @@
 """Joint trajectories in, limited setpoints out (ROS-free).
 
-A trajectory is validated once when it arrives (names, lengths, finite values,
-increasing times) and then sampled at the control rate by linear
+The rule of what is accepted and how setpoints are limited is shared with the
+simulator: :mod:`snake_description.trajectory_rules` (validation: names, lengths,
+finite values, increasing times, at most ``MAX_TRAJECTORY_POINTS`` points; the
+:class:`SetpointLimiter`: positions inside the joint limit, velocities inside the
+velocity limit, the step from one setpoint to the next bounded by the velocity
+limit over the time since the last one, :func:`step_dt`). Here, the bridge's own
+part: a validated trajectory is sampled at the control rate by linear
 interpolation between its points, as ``snake_description.interface`` says.
-Setpoints are then held inside the description's joint limits, and the step
-from one setpoint to the next is bounded by the velocity limit, so a new
-trajectory that starts far from the current pose is approached, not jumped to.
 """
 from __future__ import annotations
 
@@ -14,9 +16,16 @@ from typing import Sequence
 
 import numpy as np
 
-
-class TrajectoryRejected(ValueError):
-    """A trajectory that must not reach the modules; the message is the reason."""
+from snake_description.trajectory_rules import (  # noqa: F401  (the bridge's names)
+    MAX_TRAJECTORY_POINTS,
+    STEP_DT_BOUND_S,
+    SetpointLimiter,
+    TooManyPoints,
+    TrajectoryRejected,
+    check_point_count,
+    step_dt,
+    validate_trajectory,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,78 +59,19 @@ class Trajectory:
 
 def make_trajectory(joint_names: Sequence[str], times_s: Sequence[float],
                     positions: Sequence[Sequence[float]], velocities: Sequence[Sequence[float]],
-                    start_s: float, expected_names: Sequence[str]) -> Trajectory:
-    """Validate a trajectory and put its joints in ``expected_names`` order.
+                    start_s: float, expected_names: Sequence[str],
+                    max_points: int | None = MAX_TRAJECTORY_POINTS) -> Trajectory:
+    """Validate a trajectory (:func:`~snake_description.trajectory_rules.validate_trajectory`)
+    and put its joints in ``expected_names`` order.
 
     joint_names: the message's names (any order, each expected joint once).
     times_s: time_from_start of each point, s. positions: rad, one row a point.
     velocities: rad/s rows, each empty or as long as the names (all empty = not given).
+    max_points: more points are rejected (:class:`TooManyPoints`); None: no bound.
     Raises :class:`TrajectoryRejected` with the reason.
     """
-    names = list(joint_names)
-    expected = list(expected_names)
-    if len(set(names)) != len(names):
-        raise TrajectoryRejected(f'duplicate joint names in {names}')
-    if sorted(names) != sorted(expected):
-        missing = sorted(set(expected) - set(names))
-        unknown = sorted(set(names) - set(expected))
-        raise TrajectoryRejected(f'joint names must be {expected}; missing {missing}, '
-                                 f'unknown {unknown}')
-    if len(positions) == 0:
-        raise TrajectoryRejected('trajectory has no points')
-    if len(times_s) != len(positions) or len(velocities) != len(positions):
-        raise TrajectoryRejected('times, positions and velocities differ in point count')
-    n = len(names)
-    for k, row in enumerate(positions):
-        if len(row) != n:
-            raise TrajectoryRejected(f'point {k}: {len(row)} positions for {n} joints')
-    given = [len(row) != 0 for row in velocities]
-    if any(given) and not all(given):
-        raise TrajectoryRejected('velocities given for some points only')
-    for k, row in enumerate(velocities):
-        if given[k] and len(row) != n:
-            raise TrajectoryRejected(f'point {k}: {len(row)} velocities for {n} joints')
-    times = np.asarray(times_s, dtype=float)
-    q = np.asarray(positions, dtype=float)
-    dq = np.asarray(velocities, dtype=float) if all(given) else None
-    for label, values in (('time_from_start', times), ('positions', q), ('velocities', dq)):
-        if values is not None and not np.all(np.isfinite(values)):
-            bad = int(np.flatnonzero(~np.isfinite(values.reshape(len(values), -1)).all(axis=1))[0])
-            raise TrajectoryRejected(f'point {bad}: {label} not finite (NaN or inf)')
+    times, q, dq = validate_trajectory(joint_names, times_s, positions, velocities,
+                                       expected_names, max_points)
     if not np.isfinite(start_s):
         raise TrajectoryRejected(f'start time not finite: {start_s}')
-    if times[0] < 0 or np.any(np.diff(times) <= 0):
-        raise TrajectoryRejected(f'time_from_start must be >= 0 and strictly increasing, '
-                                 f'got {times.tolist()}')
-    order = [names.index(name) for name in expected]
-    return Trajectory(float(start_s), times, q[:, order],
-                      None if dq is None else dq[:, order])
-
-
-@dataclasses.dataclass(frozen=True)
-class SetpointLimiter:
-    """The description's joint limits applied to a setpoint stream.
-
-    position_limit: rad (symmetric); velocity_limit: rad/s.
-    """
-    position_limit: float
-    velocity_limit: float
-
-    def apply(self, q: np.ndarray, dq: np.ndarray, previous_q: np.ndarray | None,
-              dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
-        """(q, dq, clamped): positions inside the limit and at most ``velocity_limit*dt``
-        from ``previous_q``; velocities inside the limit, zero where the position limit
-        stopped a joint, and the slew velocity where the step bound moved it."""
-        q, dq = np.asarray(q, float), np.asarray(dq, float)
-        beyond = np.abs(q) > self.position_limit
-        limited_q = np.clip(q, -self.position_limit, self.position_limit)
-        limited_dq = np.where(beyond, 0.0, np.clip(dq, -self.velocity_limit, self.velocity_limit))
-        slewing = np.zeros(q.shape, bool)
-        if previous_q is not None:
-            max_step = self.velocity_limit * dt
-            slewing = np.abs(limited_q - previous_q) > max_step
-            direction = np.sign(limited_q - previous_q)
-            limited_q = np.where(slewing, previous_q + direction * max_step, limited_q)
-            limited_dq = np.where(slewing, direction * self.velocity_limit, limited_dq)
-        clamped = bool(np.any(beyond | slewing) or np.any(np.abs(dq) > self.velocity_limit))
-        return limited_q, limited_dq, clamped
+    return Trajectory(float(start_s), times, q, dq)

@@ -129,3 +129,26 @@ def test_a_state_change_sends_status_at_once_not_only_every_period(setup):
     statuses = [p.decode(f) for f in iter(lambda: host.recv(0.05), None)]
     assert sorted(s.node_id for s in statuses) == [n for n in DESCRIPTION.can.node_ids if n != 3]
     assert {s.state for s in statuses} == {proto.ModuleState.ESTOP}
+
+
+def test_answer_latency_is_stated_in_the_diagnostics():
+    """Issue 12, item 7: under load the emulator answered 96-350 ms late, unsaid."""
+    config = virtual_config()
+    wall = Clock()
+    emulator = EmulatorCore.open(config, DESCRIPTION, clock=Clock(), wall_clock=wall)
+    try:
+        protocol = emulator.protocol
+        for counter, late_s in enumerate((0.001, 0.096, 0.350)):
+            sync = protocol.sync_frame(counter)
+            sync.timestamp = wall.now
+            wall.now += late_s                   # the Notifier thread picks it up late
+            emulator.on_message(sync)
+        latency = {i.name: i for i in emulator.diagnostics()}['module emulator']
+        values = dict(latency.values)
+        assert values['answer_latency_window'] == '3'
+        assert float(values['answer_latency_max_ms']) == pytest.approx(350.0)
+        assert float(values['answer_latency_last_ms']) == pytest.approx(350.0)
+        assert float(values['answer_latency_mean_ms']) == pytest.approx(149.0)
+        assert latency.level.name == 'WARN' and '350.0 ms at worst' in latency.message
+    finally:
+        emulator.close()

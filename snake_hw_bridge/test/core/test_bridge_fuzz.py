@@ -25,7 +25,7 @@ frames = st.builds(
     payload=st.binary(min_size=0, max_size=8),
     error=st.booleans(), remote=st.booleans())
 
-COUNTERS = ('rx_unknown_id', 'rx_wrong_length', 'rx_out_of_range', 'rx_bad_format')
+COUNTERS = tuple(f'rx_{k.value}' for k in proto.FrameErrorKind)
 
 
 @pytest.fixture(scope='module')

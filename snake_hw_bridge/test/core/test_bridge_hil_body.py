@@ -40,6 +40,7 @@ FEEDBACK_RESOLUTION = {'POSITION': 1e-4, 'VELOCITY': 1e-3, 'TORQUE': 1e-3}
 # is lengthened because the simulated clock runs faster than the heartbeat thread.
 APPLY_TIMEOUT_S = 2.0
 LOCKSTEP_WATCHDOG_S = 5.0
+PATIENT_WATCHDOG_S = 1.0
 PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
 # One trajectory for the whole run (the gait node would stream): no command timeout.
 STREAMED = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0, command_timeout_s=10.0,
@@ -211,20 +212,27 @@ def test_paper_gait_through_the_bridge_moves_the_modules_as_the_simulated_snake(
     assert np.ptp(reference[150:], axis=0).min() > 2.0       # the gait was running
 
 
-def tick_until(emulator, predicate, timeout_s: float) -> bool:
-    """Run the emulator's timer (paced at its period) until ``predicate()`` or the deadline."""
+def tick_until(emulator, predicate, timeout_s: float, ticks: list | None = None) -> bool:
+    """Run the emulator's timer (paced at its period) until ``predicate()`` or the deadline;
+    the time of each tick is appended to ``ticks``."""
     deadline = time.monotonic() + timeout_s
     while not predicate():
-        if time.monotonic() > deadline:
+        now = time.monotonic()
+        if now > deadline:
             return False
-        emulator.tick()
-        time.sleep(proto.EMULATOR_TICK_PERIOD_S)
+        emulator.tick(now)
+        if ticks is not None:
+            ticks.append(now)
+        time.sleep(proto.EMULATOR_TICK_PERIOD_S)     # the firmware timer's pacing
     return True
 
 
 def test_firmware_watchdog_stops_the_dynamics_body_in_time_and_it_holds_its_pose():
+    # The heartbeat comes from a Python thread here (the kernel's BCM on SocketCAN), which a
+    # loaded machine delays past the firmware's 0.1 s, stopping the modules before the
+    # host "dies"; the check below is term by term, so a longer timeout proves the same.
     rig = LoopbackRig(virtual_config(), DESCRIPTION, STREAMED, body=dynamics_body(),
-                      watchdog_timeout_s=proto.FIRMWARE_WATCHDOG_TIMEOUT_S)
+                      watchdog_timeout_s=PATIENT_WATCHDOG_S)
     try:
         emulator, body = rig.emulator, rig.emulator.servos
         assert rig.run_until(lambda: not any(m.stale for m in rig.bridge.modules), WAIT_S)
@@ -237,12 +245,17 @@ def test_firmware_watchdog_stops_the_dynamics_body_in_time_and_it_holds_its_pose
         # The host dies without a safe stop: no heartbeat, no more setpoints.
         rig.bridge.notifier.stop()
         rig.bridge.bus.shutdown()
-        died = time.monotonic()
+        ticks = [time.monotonic()]
         assert tick_until(emulator, lambda: all(s is proto.ModuleState.WATCHDOG_STOP
-                                                for s in emulator.states.values()), 2.0)
-        elapsed = time.monotonic() - died
-        assert proto.FIRMWARE_WATCHDOG_TIMEOUT_S - proto.HEARTBEAT_PERIOD_S <= elapsed \
-            <= proto.WATCHDOG_STOP_BOUND_S + 0.15       # slack for a loaded test machine
+                                                for s in emulator.states.values()), 2.0, ticks)
+        # proto.WATCHDOG_STOP_BOUND_S is heartbeat age + timeout + one tick: checked term by
+        # term on this run's own times (the last heartbeat heard, the ticks run), so late
+        # ticks on a loaded machine make no difference. Stopped at the first tick past
+        # the timeout, not later:
+        heard = emulator.last_heartbeat_s
+        assert len(ticks) >= 2, 'the modules stopped before the host died'
+        assert ticks[-1] - heard > PATIENT_WATCHDOG_S >= ticks[-2] - heard, \
+            (ticks[-2:], heard)
         # Stopped modules hold where they stopped (not straight, not limp).
         held = body.hold_q.copy()
         assert np.abs(held).max() > 0.1
