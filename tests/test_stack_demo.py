@@ -171,13 +171,12 @@ def test_demo_records_the_stack_and_reports_what_the_dynamics_core_predicts(ros_
     # Whole-period averages of the steady gait; the stop takes wall time while the sim
     # runs on, so a run may hold one period more than the other.
     assert starved['periods_averaged'] >= 2, starved_stdout
-    # The physics (speed; P_L and K_E from the sim's own energy integrals) within 2 %.
-    # P_in and what divides by it come from the 100 Hz joint states: in starved runs a
-    # single sample caught a 1 ms torque transient (-30 W, twice at sim time 8.04 s;
-    # cause not found yet, issue 15), which moves them by up to ~8 %. 15 % still fails
-    # the defect this guards against (a sim re-anchoring its clock: P_in 3-7x).
-    tolerances = {'speed': 0.02, 'power_loss': 0.02, 'loss_ratio': 0.02, 'power_in': 0.15,
-                  'cost_of_transport': 0.15, 'tow_efficiency': 0.15}
+    # Every figure within 2 % (measured: 3e-4 at most; P_in 3e-7). P_in comes from the
+    # 100 Hz joint states: before the sim's trajectory buffer took a step at a trajectory's
+    # last point as that point (SAME_INSTANT_S), a starved run could catch one sample of
+    # a -30 W torque spike there (P_in off by up to 8 %).
+    tolerances = {'speed': 0.02, 'power_loss': 0.02, 'loss_ratio': 0.02, 'power_in': 0.02,
+                  'cost_of_transport': 0.02, 'tow_efficiency': 0.02}
     for key, tolerance in tolerances.items():
         assert starved[key] == pytest.approx(summary[key], rel=tolerance), (
             f'{key}: starved (RTF {starved["real_time_factor"]:.2f}, '

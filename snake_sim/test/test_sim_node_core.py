@@ -106,6 +106,23 @@ def test_past_the_last_point_holds_it_then_goes_stale_and_holds_the_pose():
     assert buf.sample([0.85], HERE).status is ReferenceStatus.TRACKING
 
 
+def test_a_step_at_the_last_point_is_the_last_point_not_the_hold():
+    # Step k of 1 ms runs at k * 0.001 s, which for k = 8040 rounds past 8.04: the
+    # trajectory ending at 8.04 s must still give its last point's velocity there,
+    # and the command timeout must not start one rounding early.
+    buf = buffer(timeout_s=0.04)
+    times = np.array([0.0, 0.04])
+    q, dq = np.array([[0.0] * 3, [0.04] * 3]), np.ones((2, 3))
+    buf.accept(8.0, NAMES, times, q, dq, start_s=8.0)
+    step_time = 8040 * 0.001
+    assert step_time > 8.04
+    at_end = buf.sample([step_time], HERE)
+    assert at_end.status is ReferenceStatus.TRACKING
+    np.testing.assert_allclose(at_end.dq[0], 1.0)
+    np.testing.assert_allclose(at_end.q[0], 0.04)
+    assert buf.sample([8.0401], HERE).status is ReferenceStatus.STALE
+
+
 def test_no_input_holds_the_initial_pose():
     ref = buffer().sample([0.0, 0.001], HERE)
     assert ref.status is ReferenceStatus.NO_INPUT

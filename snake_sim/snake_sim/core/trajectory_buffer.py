@@ -49,6 +49,12 @@ from snake_description.trajectory_rules import (  # noqa: F401  (MAX_TRAJECTORY_
 
 # A trajectory that cannot be used; the message says why. The bridge's exception (one rule).
 TrajectoryError = TrajectoryRejected
+# s: instants closer than this are the same one. A step's time is k * dt and a point's is
+# stamp + time_from_start, so one instant can differ by a rounding (8040 * 0.001 >
+# 8.04): a step at a trajectory's last point then sampled past it (zero velocity, a
+# one-step torque spike of ~-30 W in starved runs). Far below any step, far above the
+# rounding of float seconds (2.4e-7 s even at epoch times).
+SAME_INSTANT_S = 1e-6
 
 
 class ReferenceStatus(enum.Enum):
@@ -232,8 +238,8 @@ class TrajectoryBuffer:
             status[:] = ReferenceStatus.NO_INPUT
         else:
             points = self._points = _drop_before(points, times[0]) if k else points
-            fresh = times <= self._last_received + self.timeout_s
-            ended = fresh & (times > points.times[-1])
+            fresh = times <= self._last_received + self.timeout_s + SAME_INSTANT_S
+            ended = fresh & (times > points.times[-1] + SAME_INSTANT_S)
             status[~fresh] = ReferenceStatus.STALE
             status[ended] = ReferenceStatus.ENDED
             q[fresh], dq[fresh] = _interpolate(points, times[fresh])
