@@ -33,7 +33,7 @@ from .cli_types import positive_number
 from .study_core import output, studies
 from .study_core.cache import DEFAULT_CACHE_DIR, NullCache, ResultCache
 from .study_core.cases import RolloutCase
-from .study_core.optimize import OBJECTIVES, Bounds, optimize_gait
+from .study_core.optimize import OBJECTIVES, Bounds, SpeedOutOfReach, optimize_gait
 from .study_core.runner import ParallelMap
 from .study_core.sweeps import Evaluator, EvaluatorFactory
 
@@ -109,6 +109,10 @@ def _base_case(args, description, default_links: int) -> RolloutCase:
                        omega=1.0, mode=args.mode, dt=args.dt, periods=args.periods)
 
 
+class StudyInputError(ValueError):
+    """An option value found unusable once the study started (one line, exit 2)."""
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -131,7 +135,11 @@ def main(argv=None) -> int:
         evaluate = Evaluator(pmap, cache=cache)
         factory = EvaluatorFactory(cache_root)
         runner = _COMMANDS[args.command]
-        text = runner(args, description, base, evaluate, pmap, factory, folder)
+        try:
+            text = runner(args, description, base, evaluate, pmap, factory, folder)
+        except StudyInputError as error:
+            print(f'study: error: {error}', file=sys.stderr)
+            return 2
     wall = time.perf_counter() - started
     if text:
         print(text)
@@ -207,7 +215,11 @@ def _figure6(args, description, base, evaluate, pmap, factory, folder):
 
 def _optimize(args, description, base, evaluate, pmap, factory, folder):
     bounds = Bounds.from_description(description)
-    result = optimize_gait(evaluate, base, args.speed, objective=args.objective, bounds=bounds)
+    try:
+        result = optimize_gait(evaluate, base, args.speed, objective=args.objective,
+                               bounds=bounds)
+    except SpeedOutOfReach as error:
+        raise StudyInputError(f'--speed: {error}') from None
     record = {**result.as_dict(), 'speed_target': args.speed}
     output.write_results(folder, 'optimize', [record], {'case': dataclasses.asdict(base)}, None)
     if args.json:

@@ -77,6 +77,18 @@ def test_bad_options_give_one_line_and_exit_2(args):
     assert len(lines) == 1 and lines[0].startswith('study: error:'), result.stderr
 
 
+@pytest.mark.parametrize('speed', ['1e9', '1e-9'])
+def test_optimize_refuses_a_speed_out_of_reach_at_once(speed, tmp_path):
+    # Before: 1e9 gave a scipy traceback after 47 s, 1e-9 never finished.
+    result = run_study('optimize', '--speed', speed, '--links', '4', '--dt', '2e-3',
+                       '--periods', '1', '--workers', '1', '--quiet', '--no-cache',
+                       '--output', str(tmp_path / 'out'), timeout=300)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('study: error: --speed'), result.stderr
+    assert 'outside the reachable range' in lines[0]
+
+
 @pytest.mark.slow
 def test_optimize_json_cli(tmp_path):
     result = run_study('optimize', '--speed', '0.03', '--links', '4', '--dt', '2e-3', '--periods', '1',

@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from snake_description.trajectory_rules import MAX_TRAJECTORY_POINTS
+
 from .serpenoid import SerpenoidParams
 
 SHAPE_MODES = ('alpha_beta_gamma', 'abc')
@@ -84,8 +86,10 @@ class GaitSettings:
             raise ValueError(f'shape_mode must be one of {SHAPE_MODES}, got {self.shape_mode!r}')
         _in_range('rate_hz', self.rate_hz, 0.0, 1000.0, low_open=True)
         _in_range('horizon_s', self.horizon_s, 0.0, 10.0, low_open=True)
-        if not 2 <= self.horizon_points <= 1000:
-            raise ValueError(f'horizon_points must be in [2, 1000], got {self.horizon_points}')
+        # The bridge and the sim refuse longer trajectories (one rule, trajectory_rules).
+        if not 2 <= self.horizon_points <= MAX_TRAJECTORY_POINTS:
+            raise ValueError(f'horizon_points must be in [2, {MAX_TRAJECTORY_POINTS}] (what the '
+                             f'bridge and the sim accept), got {self.horizon_points}')
         for name in ('ramp_time_s', 'amplitude_rate', 'omega_rate', 'cmd_vel_timeout_s'):
             _in_range(name, getattr(self, name), 0.0, math.inf, low_open=True)
         _in_range('omega', self.omega, -max_omega, max_omega)

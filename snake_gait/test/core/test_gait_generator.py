@@ -124,6 +124,7 @@ LIMITS = dict(n_links=9, position_limit=LIMIT, max_omega=4.0)
     (dict(alpha=0.8), r'2\*alpha \+ \|gamma\|'),
     (dict(rate_hz=0.0), 'rate_hz'),
     (dict(horizon_points=1), 'horizon_points'),
+    (dict(horizon_points=101), r'what the bridge and the sim accept'),
     (dict(shape_mode='fast'), 'shape_mode'),
     (dict(alpha=-0.1), 'alpha must be >= 0'),
 ])

@@ -160,6 +160,31 @@ def shape_grid(bounds: Bounds, points: int) -> list[tuple[float, float]]:
     return [(float(a), float(b)) for a in alphas for b in betas]
 
 
+class SpeedOutOfReach(ValueError):
+    """The target speed is outside what any shape inside the bounds reaches."""
+
+
+def reachable_speed_range(evaluate, case: RolloutCase, bounds: Bounds = DEFAULT_BOUNDS,
+                          grid_points: int = 5) -> tuple[float, float]:
+    """(slowest m/s, fastest m/s) the shape grid reaches with omega inside the bounds.
+
+    One batch of short rollouts at the fastest omega; the slow end follows by rate
+    independence (V proportional to omega for a fixed shape, close to exact at slow
+    omega where inertia is negligible), since a rollout at the slowest omega lasts whole
+    periods of 2 pi / omega_min (minutes of sim time).
+    """
+    omega_min, omega_max = bounds.omega
+    speeds = [f['speed'] for f in evaluate([case.with_gait(alpha=a, beta=b, gamma=0.0,
+                                                           omega=omega_max)
+                                            for a, b in shape_grid(bounds, grid_points)],
+                                           desc='optimize speed range')]
+    forward = [v for v in speeds if v > 0]
+    if not forward:
+        raise SpeedOutOfReach(f'no shape inside the bounds moves forward (omega {omega_max:g} '
+                              f'rad/s)')
+    return min(forward) * omega_min / omega_max, max(forward)
+
+
 def optimize_gait(evaluate, case: RolloutCase, speed: float, *, objective: str = 'power',
                   bounds: Bounds = DEFAULT_BOUNDS, grid_points: int = 5, step: float = 2e-3,
                   max_rounds: int = 3, maxiter: int = 30) -> GaitOptimum:
@@ -173,6 +198,15 @@ def optimize_gait(evaluate, case: RolloutCase, speed: float, *, objective: str =
         raise ValueError(f'objective must be one of {OBJECTIVES}, got {objective!r}')
     if not speed > 0:
         raise ValueError(f'speed must be > 0 m/s, got {speed}')
+    # At once, before a long search that cannot end well (a target beyond reach failed
+    # in scipy after 47 s; a tiny one asked for rollouts of a near-zero omega, for ever).
+    slowest, fastest = reachable_speed_range(evaluate, case, bounds, grid_points)
+    if not slowest <= speed <= fastest:
+        raise SpeedOutOfReach(
+            f'speed {speed:g} m/s is outside the reachable range {slowest:.3g} .. '
+            f'{fastest:.3g} m/s (alpha {bounds.alpha[0]:g}..{bounds.alpha[1]:.3g} rad, beta '
+            f'{bounds.beta[0]:g}..{bounds.beta[1]:g} rad, omega {bounds.omega[0]:g}..'
+            f'{bounds.omega[1]:g} rad/s)')
     paper = case.with_gait(alpha=min(PAPER_EFFICIENT_GAIT.alpha, bounds.alpha[1]),
                            beta=PAPER_EFFICIENT_GAIT.beta, gamma=0.0)
     base = solve_omega_for_speed(evaluate, paper, speed, omega_max=bounds.omega[1])
