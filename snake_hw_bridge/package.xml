@@ -10,7 +10,6 @@
   <exec_depend>snake_description</exec_depend>
   <exec_depend>snake_gait</exec_depend>
   <!-- only for module_emulator's body_model:=dynamics (imported lazily) -->
-  <exec_depend>snake_sim</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -10,6 +10,8 @@
   <exec_depend>snake_description</exec_depend>
   <exec_depend>snake_energy</exec_depend>
   <exec_depend>snake_gait</exec_depend>
+  <!-- the emulator body plug-in implements snake_hw_bridge's JointBody -->
+  <exec_depend>snake_hw_bridge</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>

@@ -21,5 +21,9 @@ setup(
         'record = snake_sim.record:main',
         'report = snake_sim.report:main',
         'study = snake_sim.study:main',
-    ]},
+    ],
+        # The module emulator's hardware-in-the-loop body (snake_hw_bridge loads it by name).
+        'snake_hw_bridge.emulator_bodies': [
+            'dynamics = snake_sim.emulator_body:dynamics_body',
+        ]},
 )

@@ -6,7 +6,8 @@ logs every module state change as one line (``module 3 watchdog stop``,
 and publishes each module's state on ``/diagnostics`` as
 ``module_emulator: module <n>``. Faults are injected by parameter, also at run time.
 ``body_model`` chooses what the joints are: per-module servos (default) or the
-joints of one simulated snake (``dynamics``, hardware-in-the-loop; needs snake_sim).
+joints of one simulated snake (``dynamics``, hardware-in-the-loop: a body plug-in
+that snake_sim registers; the bridge package never imports the simulator).
 """
 from __future__ import annotations
 
@@ -20,7 +21,6 @@ from . import conversions, parameters
 from .core import protocol as proto
 from .core.canbus import BusOpenError
 from .core.emulator import (
-    BODY_MODELS,
     DEFAULT_PHYSICS_RATE_HZ,
     PHYSICS_RATE_RANGE_HZ,
     EmulatorCore,
@@ -54,9 +54,10 @@ EMULATOR_PARAMETERS = [
                   's, servo body: integration sub-step (backward Euler, stable at any step; '
                   'accuracy falls above ~1 ms); raise it only where the CPU is slow, e.g. an '
                   'emulated VM', read_only=True, minimum=1e-5, maximum=2e-2),
-    ParameterSpec('body_model', BODY_MODELS[0],
-                  f'{" or ".join(BODY_MODELS)}: each module a servo on a fixed load, or the '
-                  'joints of one simulated snake (snake_sim, hardware-in-the-loop)', read_only=True),
+    ParameterSpec('body_model', 'servo',
+                  'servo: each module a servo on a fixed load; or a body plug-in installed '
+                  "(entry points 'snake_hw_bridge.emulator_bodies'): dynamics, the joints of "
+                  'one simulated snake (from snake_sim, hardware-in-the-loop)', read_only=True),
     ParameterSpec('surface', '', "dynamics body: surface name from the description, '' = its "
                   'default', read_only=True),
     ParameterSpec('physics_rate_hz', DEFAULT_PHYSICS_RATE_HZ,

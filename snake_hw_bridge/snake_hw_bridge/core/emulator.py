@@ -16,14 +16,16 @@ a timer. A lock keeps the two apart. Faults are injected with
 
 The body model (:func:`make_body`) is what the joints are: ``'servo'``, each
 module a PD servo on a fixed load (:class:`.servo_model.ServoBank`, the
-default), or ``'dynamics'``, all of them the joints of one simulated snake
-(:class:`.dynamics_body.DynamicsBody`, needs snake_sim, imported only then).
+default), or a plug-in body: ``'dynamics'``, all of them the joints of one
+simulated snake (``snake_sim.emulator_body``, registered by snake_sim in the
+entry-point group BODY_ENTRY_POINTS and loaded only when chosen).
 """
 from __future__ import annotations
 
 import collections
 import dataclasses
 import heapq
+import importlib.metadata
 import itertools
 import math
 import threading
@@ -42,8 +44,11 @@ AMBIENT_TEMPERATURE_C = 30.0
 TEMPERATURE_PER_TORQUE_C = 2.0   # degC per N*m, a crude copper-loss stand-in
 FAULTED_STATUS = {proto.FaultCode.OVERTEMPERATURE: ('temperature', 95.0),
                   proto.FaultCode.UNDERVOLTAGE: ('bus_voltage', 9.0)}
-BODY_MODELS = ('servo', 'dynamics')
-DEFAULT_PHYSICS_RATE_HZ = 1000.0                 # Hz, the dynamics body's fixed step rate
+# Body plug-ins (as python-can's interfaces register in can.interfaces): name ->
+# factory(description, *, surface, physics_rate_hz) -> JointBody. The bridge never
+# imports the simulator; snake_sim registers 'dynamics' (snake_sim.emulator_body).
+BODY_ENTRY_POINTS = 'snake_hw_bridge.emulator_bodies'
+DEFAULT_PHYSICS_RATE_HZ = 1000.0                 # Hz, a physics body's fixed step rate
 PHYSICS_RATE_RANGE_HZ = (100.0, 5000.0)          # Hz; above, one core cannot keep up
 # Answer latency: SYNC received (its bus time stamp) -> FEEDBACK sent, over the last
 # LATENCY_WINDOW SYNCs. Real firmware answers within a fraction of a millisecond; the
@@ -53,27 +58,39 @@ LATENCY_WINDOW = 200
 LATENCY_WARN_S = 0.005
 
 
+def body_models() -> tuple[str, ...]:
+    """The body models this installation offers: ``'servo'`` (built in) and every
+    plug-in registered in the entry-point group BODY_ENTRY_POINTS (``'dynamics'``:
+    snake_sim's simulated snake)."""
+    return ('servo', *sorted(_body_plugins()))
+
+
+def _body_plugins() -> dict:
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=BODY_ENTRY_POINTS)
+            if ep.name != 'servo'}
+
+
 def make_body(model: str, description, *, surface: str | None = None,
               load_damping: float = 0.05, servo_substep_s: float = 5e-4,
               physics_rate_hz: float = DEFAULT_PHYSICS_RATE_HZ) -> JointBody:
     """The emulated joints: ``'servo'`` (each on a fixed load with ``load_damping``
-    N*m*s/rad) or ``'dynamics'`` (one simulated snake on the description's surface
-    ``surface``, None or '' = its default, stepped at ``physics_rate_hz`` Hz)."""
+    N*m*s/rad) or a plug-in body (see :func:`body_models`), built by its entry point as
+    ``factory(description, surface=surface, physics_rate_hz=physics_rate_hz)``:
+    ``'dynamics'`` is one simulated snake on the description's surface ``surface``
+    (None or '' = its default), stepped at ``physics_rate_hz`` Hz."""
     if model == 'servo':
         return ServoBank(description.n_joints,
                          ServoParams.from_description(description, damping=load_damping,
                                                       max_substep_s=servo_substep_s))
-    if model != 'dynamics':
-        raise ValueError(f'body_model must be one of {", ".join(BODY_MODELS)}, got {model!r}')
+    plugins = _body_plugins()
+    if model not in plugins:
+        raise ValueError(f'body_model must be one of {", ".join(body_models())} (installed; '
+                         f"'dynamics' comes with snake_sim), got {model!r}")
     low, high = PHYSICS_RATE_RANGE_HZ
     if not (isinstance(physics_rate_hz, (int, float)) and low <= physics_rate_hz <= high):
         raise ValueError(f'physics_rate_hz must be in [{low:g}, {high:g}] Hz, '
                          f'got {physics_rate_hz!r}')
-    try:
-        from .dynamics_body import DynamicsBody  # snake_sim: only for this body
-    except ImportError as exc:
-        raise ValueError(f"body_model 'dynamics' needs snake_sim: {exc}") from exc
-    return DynamicsBody.from_description(description, surface, physics_rate_hz=physics_rate_hz)
+    return plugins[model].load()(description, surface=surface, physics_rate_hz=physics_rate_hz)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -23,8 +23,8 @@ cost of a call stays bounded instead of growing with the lateness it causes.
 
 :class:`JointBody` is what the emulator drives: the firmware's part (references,
 their interpolation, drive modes) for any body model. :class:`ServoBank` is the
-default body; :class:`.dynamics_body.DynamicsBody` couples the joints through
-the simulated snake instead.
+default body; snake_sim's plug-in ``snake_sim.emulator_body.DynamicsBody`` couples
+the joints through the simulated snake instead.
 """
 from __future__ import annotations
 

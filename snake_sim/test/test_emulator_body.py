@@ -9,8 +9,6 @@ cantools from the DBC, not by the code under test) is the independent record.
 """
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import can
@@ -22,11 +20,11 @@ from snake_description.description import DescriptionError, load_description
 from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator, serpenoid
 from snake_hw_bridge.core import protocol as proto
 from snake_hw_bridge.core.bridge import BridgeSettings
-from snake_hw_bridge.core.dynamics_body import DynamicsBody
 from snake_hw_bridge.core.emulator import EmulatorCore, FaultInjection, make_body
 from snake_hw_bridge.core.loopback import LoopbackRig, virtual_config
 from snake_hw_bridge.core.servo_model import INTERPOLATION_HORIZON_S, Drive, ServoParams
 from snake_sim.core import SnakeStepper
+from snake_sim.emulator_body import DynamicsBody
 
 DESCRIPTION = load_description()
 N_JOINTS = DESCRIPTION.n_joints
@@ -352,13 +350,3 @@ def test_emulator_refuses_a_body_that_does_not_fit(options, match):
             EmulatorCore(bus, DESCRIPTION, **options)
     finally:
         bus.shutdown()
-
-
-def test_the_default_servo_body_does_not_import_snake_sim():
-    code = ('import sys; from snake_description.description import load_description; '
-            'from snake_hw_bridge.core.emulator import make_body; '
-            "make_body('servo', load_description()); "
-            "assert 'snake_sim' not in sys.modules, sorted(m for m in sys.modules if 'snake' in m)")
-    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=60)
-    assert result.returncode == 0, result.stderr

@@ -1,6 +1,11 @@
 """The modules' joints as one simulated snake: the emulator's hardware-in-the-loop body.
 
-The default body (:class:`.servo_model.ServoBank`) drives every joint against a
+A plug-in of ``snake_hw_bridge``'s module emulator (entry-point group
+``snake_hw_bridge.emulator_bodies``, name ``dynamics``, registered in this package's
+setup.py, as python-can's interfaces register in ``can.interfaces``): the bridge never
+imports the simulator, the simulator implements the bridge's body interface
+(:class:`snake_hw_bridge.core.servo_model.JointBody`). The emulator's default body
+(:class:`snake_hw_bridge.core.servo_model.ServoBank`) drives every joint against a
 fixed load of its own. Here all joints belong to one
 :class:`snake_sim.core.SnakeStepper` in servo mode on a named surface, so each
 module reports the position, velocity and servo torque of the simulated snake
@@ -20,16 +25,14 @@ which holds every joint at once: modules stop one by one (a faulted module among
 enabled ones), and for all of them stopping together the two are the same law.
 The stepper has no per-joint torque-off, so a limp module holds here too, and an
 e-stop brakes within the servo's torque limit rather than at once.
-
-This module imports snake_sim; the emulator imports it only for this body.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from snake_sim.core import SnakeStepper
+from snake_hw_bridge.core.servo_model import INTERPOLATION_HORIZON_S, Drive, JointBody
 
-from .servo_model import INTERPOLATION_HORIZON_S, Drive, JointBody
+from .core import SnakeStepper
 
 # A float sum of exact multiples of dt must not lose a step to rounding.
 _STEP_TOLERANCE = 1e-6    # of one physics step
@@ -91,3 +94,11 @@ class DynamicsBody(JointBody):
     def _read_state(self) -> None:
         state = self.stepper.state
         self.q, self.dq, self.tau = state.joint_positions, state.joint_velocities, state.joint_efforts
+
+
+def dynamics_body(description, *, surface: str | None = None,
+                  physics_rate_hz: float) -> DynamicsBody:
+    """The ``dynamics`` body (the emulator's entry point, see
+    :func:`snake_hw_bridge.core.emulator.make_body`): the robot of ``description`` on
+    its surface ``surface`` (None or '' = the default) at ``physics_rate_hz`` Hz."""
+    return DynamicsBody.from_description(description, surface, physics_rate_hz=physics_rate_hz)
