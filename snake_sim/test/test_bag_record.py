@@ -13,9 +13,7 @@ import signal
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
-from sensor_msgs.msg import JointState
 
 from snake_description.interface import DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC
 from snake_sim.bags import BagReader, make_qos, recording_qos, subscription_matches
@@ -35,19 +33,15 @@ def _read_back(bag_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize('stop_signal', [signal.SIGTERM, signal.SIGINT], ids=['SIGTERM', 'SIGINT'])
-def test_recorder_stopped_mid_recording_keeps_every_message(ros_node, launch_node, tmp_path,
+def test_recorder_stopped_mid_recording_keeps_every_message(ros_node, start_recording, tmp_path,
                                                             stop_signal):
     bag_path = tmp_path / 'bag'
-    reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE)
-    joint_pub = ros_node.create_publisher(JointState, JOINT_STATES_TOPIC, reliable)
-    recorder = launch_node('snake_sim', 'record', '--output', str(bag_path),
-                           '--topics', JOINT_STATES_TOPIC, DIAGNOSTICS_TOPIC)
-    recorder.wait_for_output(rf'recording {JOINT_STATES_TOPIC} \[sensor_msgs/msg/JointState, '
-                             r'reliable', timeout=30)
-    assert ros_node.wait_for_match(joint_pub, 10)
+    recording = start_recording(
+        bag_path, '--topics', JOINT_STATES_TOPIC, DIAGNOSTICS_TOPIC,
+        ready=rf'recording {JOINT_STATES_TOPIC} \[sensor_msgs/msg/JointState, reliable')
+    recorder = recording.recorder
     # A publisher that appears only after the recorder started: found by the graph poll.
-    diag_pub = ros_node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable)
+    diag_pub = ros_node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, recording.qos)
     recorder.wait_for_output(rf'recording {DIAGNOSTICS_TOPIC} ', timeout=20)
     assert ros_node.wait_for_match(diag_pub, 10)
 
@@ -56,9 +50,7 @@ def test_recorder_stopped_mid_recording_keeps_every_message(ros_node, launch_nod
     def publish():
         k = len(sent)
         stamp = ros_node.get_clock().now().to_msg()
-        msg = JointState(name=['joint_1'], position=[float(k)], velocity=[0.0], effort=[0.0])
-        msg.header.stamp = stamp
-        joint_pub.publish(msg)
+        recording.publish_numbered(k, ['joint_1'], stamp)
         if k % 10 == 0:
             diag = DiagnosticArray(status=[DiagnosticStatus(name='probe', message=str(k))])
             diag.header.stamp = stamp

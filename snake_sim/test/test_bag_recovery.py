@@ -14,7 +14,6 @@ import signal
 import time
 
 import pytest
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
@@ -43,25 +42,15 @@ def _positions(bag_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_sigkilled_recorder_loses_at_most_the_last_second(ros_node, launch_node, tmp_path,
-                                                          storage):
+def test_sigkilled_recorder_loses_at_most_the_last_second(ros_node, start_recording, launch_node,
+                                                          tmp_path, storage):
     bag_path = tmp_path / 'killed'
-    reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE)
-    pub = ros_node.create_publisher(JointState, JOINT_STATES_TOPIC, reliable)
-    recorder = launch_node('snake_sim', 'record', '--output', str(bag_path), '--storage', storage,
-                           '--topics', JOINT_STATES_TOPIC)
-    recorder.wait_for_output(rf'recording {JOINT_STATES_TOPIC} ', timeout=30)
-    assert ros_node.wait_for_match(pub, 10)
-
+    recording = start_recording(bag_path, '--storage', storage, '--topics', JOINT_STATES_TOPIC)
+    recorder = recording.recorder
     published = []            # monotonic s at which message k was published
 
     def publish():
-        k = len(published)
-        msg = JointState(name=list(JOINTS), position=[float(k)] + [0.0] * (len(JOINTS) - 1),
-                         velocity=[0.0] * len(JOINTS), effort=[0.0] * len(JOINTS))
-        msg.header.stamp = ros_node.get_clock().now().to_msg()
-        pub.publish(msg)
+        recording.publish_numbered(len(published), JOINTS, ros_node.get_clock().now().to_msg())
         published.append(time.monotonic())
 
     timer = ros_node.create_timer(PUBLISH_PERIOD_S, publish)
