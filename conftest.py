@@ -245,6 +245,47 @@ def ros_node(ros_env):
         context.try_shutdown()
 
 
+# -- bags: a recorder fed by the test ----------------------------------------------------
+class Recording:
+    """The installed ``record`` (``recorder``, a NodeProcess) and this test's reliable,
+    deep /joint_states ``publisher``; ``qos``: that QoS, for more publishers."""
+
+    def __init__(self, publisher, recorder: NodeProcess, qos):
+        self.publisher, self.recorder, self.qos = publisher, recorder, qos
+
+    def publish_numbered(self, k: int, joint_names, stamp) -> None:
+        """A /joint_states message whose first position is ``k`` (to find gaps, order)."""
+        from sensor_msgs.msg import JointState
+        n = len(joint_names)
+        msg = JointState(name=list(joint_names), position=[float(k)] + [0.0] * (n - 1),
+                         velocity=[0.0] * n, effort=[0.0] * n)
+        msg.header.stamp = stamp
+        self.publisher.publish(msg)
+
+
+@pytest.fixture
+def start_recording(ros_node, launch_node):
+    """Factory: ``start_recording(bag_path, *record_args, ready=regex)`` runs the installed
+    ``record --output bag_path *record_args``, waits for its ``ready`` line and for its
+    subscription to match this test's /joint_states publisher: a Recording."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from snake_description.interface import JOINT_STATES_TOPIC
+
+    # Deep and reliable: every message published in a test must reach the recorder.
+    reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE)
+
+    def start(bag_path, *record_args: str, ready: str | None = None) -> Recording:
+        publisher = ros_node.create_publisher(JointState, JOINT_STATES_TOPIC, reliable)
+        recorder = launch_node('snake_sim', 'record', '--output', str(bag_path), *record_args)
+        recorder.wait_for_output(ready or rf'recording {JOINT_STATES_TOPIC} ', timeout=30)
+        assert ros_node.wait_for_match(publisher, 10)
+        return Recording(publisher, recorder, reliable)
+    return start
+
+
 # -- CI: a skip is a failure ------------------------------------------------------------
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):

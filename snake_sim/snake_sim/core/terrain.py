@@ -1,0 +1,166 @@
+"""What ground the joints feel: viscous friction estimated from proprioception (ROS-free).
+
+From a window of joint positions q (rad), velocities dq (rad/s) and efforts tau (N*m)
+sampled at times t (s), as ``/joint_states`` carries them on the sim and on the
+robot, :func:`estimate_viscous_friction` finds the coefficients C_T, C_N (1/s, per
+unit mass, the description's ``surfaces``) whose model torques best match the
+measured ones.
+
+Method. The base is unactuated, so for a candidate ground the base moves as the model
+predicts for the measured joint motion: the dynamics core's kinematic mode (RK4 on
+the base momentum, :mod:`.kinematic`) driven by the measured joints (a cubic Hermite
+spline through q and dq, so the velocities are the measured ones), from rest at the
+window's start; the joint torques are the inverse dynamics of the whole motion
+(:func:`.kinematic.reconstruct`). The fit is scipy's ``least_squares`` on log C_T and
+log C_N (both stay positive; relative steps), over the samples after ``burn_in_s``
+(the base's unknown initial velocity dies out in about 1/C_N). The covariance comes
+from the Jacobian at the optimum, scaled by the residual variance; R^2 is the share
+of the measured torque variance the model explains.
+
+Identifiability. Viscous friction is linear in the velocities: at fixed C_T/C_N the
+torques scale with C_N (apart from the small inertial part), and the base motion,
+so the torques' shape, depends on the ratio. A travelling wave gives both. A body at
+rest gives nothing (zero torque at any ground): refused. A body whose shape does not
+change (a rigid turn) cannot separate C_T from C_N either.
+
+Coulomb friction (mu_T, mu_N) and the model odometry, node and terrain-adaptive gait
+of issue 13 are not here yet.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy import interpolate, optimize
+
+from . import kinematic
+from .friction import FrictionModel
+
+MODEL_STEP_S = 2e-3          # s, the base integration step (RK4; half-step shape grid)
+MIN_SAMPLES = 20             # samples the fit needs after the burn-in
+C_BOUNDS = (1e-3, 1e4)       # 1/s, the search range of C_T and C_N
+
+
+@dataclasses.dataclass(frozen=True)
+class FrictionEstimate:
+    """c_t, c_n: 1/s; their 1-sigma relative uncertainties (from the fit's covariance);
+    ratio C_T/C_N; r_squared: share of the torque variance explained; rms_residual N*m;
+    samples: torque samples fitted (per joint); success and message as scipy's."""
+    c_t: float
+    c_n: float
+    c_t_relative_std: float
+    c_n_relative_std: float
+    r_squared: float
+    rms_residual: float
+    samples: int
+    evaluations: int
+    success: bool
+    message: str
+
+    @property
+    def ratio(self) -> float:
+        return self.c_t / self.c_n
+
+
+class JointMotion:
+    """The measured joint motion on the model's half-step grid: psi, dpsi, ddpsi (link
+    headings relative to link 1, and their rates) from a Hermite spline through q, dq."""
+
+    def __init__(self, t, q, dq, step_s: float = MODEL_STEP_S):
+        self.step_s = step_s
+        self.steps = int(math.floor((t[-1] - t[0]) / step_s + 1e-9))
+        self.grid = t[0] + 0.5 * step_s * np.arange(2 * self.steps + 1)
+        spline = interpolate.CubicHermiteSpline(t, q, dq, axis=0)
+        self.psi, self.dpsi, self.ddpsi = (kinematic.relative_headings(spline(self.grid, k))
+                                           for k in range(3))
+        self.joint_acceleration = spline(self.grid[::2], 2)
+
+
+def predicted_joint_torques(model, friction: FrictionModel, motion: JointMotion,
+                            rotor_inertia: float = 0.0) -> np.ndarray:
+    """N*m (K+1, n_joints) at the motion's whole steps: inverse dynamics of the measured
+    joint motion with the base the model predicts for ``friction``, from rest."""
+    terms = kinematic.shape_terms(model, friction, motion.psi, motion.dpsi)
+    h0 = kinematic.initial_momentum(terms[0])
+    rate = kinematic.rate_function(model, friction, terms, scalar=True)
+    momenta, stages = kinematic.rk4_momentum(rate, [float(v) for v in h0], motion.steps,
+                                             motion.step_s)
+    pose = kinematic.rk4_pose(stages, np.zeros(3), motion.step_s)
+    steps = slice(0, None, 2)
+    _, _, tau = kinematic.reconstruct(model, friction, momenta, pose, terms[steps],
+                                      motion.psi[steps], motion.dpsi[steps],
+                                      motion.ddpsi[steps])
+    return tau + rotor_inertia * motion.joint_acceleration
+
+
+def check_window(t, q, dq, tau) -> tuple[np.ndarray, ...]:
+    """The window as float arrays, or ValueError saying what is wrong with it."""
+    t = np.asarray(t, dtype=float)
+    q, dq, tau = (np.asarray(x, dtype=float) for x in (q, dq, tau))
+    if t.ndim != 1 or len(t) < 4:
+        raise ValueError(f'need at least 4 samples in time, got {t.shape}')
+    for name, x in (('positions', q), ('velocities', dq), ('efforts', tau)):
+        if x.shape != (len(t), q.shape[1] if q.ndim == 2 else -1):
+            raise ValueError(f'{name}: shape {x.shape}, expected ({len(t)}, joints)')
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f'{name}: {int(np.sum(~np.isfinite(x)))} values not finite')
+    if not np.all(np.diff(t) > 0):
+        raise ValueError('times must increase')
+    if np.ptp(q, axis=0).max() < 1e-3:
+        raise ValueError('the joints do not move: a body at rest tells nothing of its ground')
+    return t, q, dq, tau
+
+
+def estimate_viscous_friction(model, t, q, dq, tau, *, initial=(1.0, 10.0),
+                              burn_in_s: float = 1.0, rotor_inertia: float = 0.0,
+                              step_s: float = MODEL_STEP_S) -> FrictionEstimate:
+    """Viscous C_T, C_N (1/s) of the ground under ``model`` (a SnakeModel) from one window.
+
+    t: s (T,); q rad, dq rad/s, tau N*m: (T, n_joints), the model's joint order and
+    sign; initial: (C_T, C_N) the search starts from; burn_in_s: s of the window left
+    out of the fit while the predicted base settles. Raises ValueError for a window
+    that cannot be fitted (see :func:`check_window`).
+    """
+    t, q, dq, tau = check_window(t, q, dq, tau)
+    if q.shape[1] != model.n_joints:
+        raise ValueError(f'{q.shape[1]} joints, the model has {model.n_joints}')
+    motion = JointMotion(t, q, dq, step_s)
+    step_times = motion.grid[::2]
+    fitted = t >= t[0] + burn_in_s
+    fitted &= t <= step_times[-1]
+    if fitted.sum() < MIN_SAMPLES:
+        raise ValueError(f'{int(fitted.sum())} samples after the {burn_in_s:g} s burn-in, '
+                         f'need {MIN_SAMPLES}: a longer window')
+    measured = tau[fitted]
+    evaluations = 0
+
+    def residuals(log_c):
+        nonlocal evaluations
+        evaluations += 1
+        c_t, c_n = np.exp(log_c)
+        torques = predicted_joint_torques(model, FrictionModel(c_t=float(c_t), c_n=float(c_n)),
+                                          motion, rotor_inertia)
+        at_samples = np.column_stack([np.interp(t[fitted], step_times, torques[:, j])
+                                      for j in range(torques.shape[1])])
+        return (at_samples - measured).ravel()
+
+    low, high = np.log(C_BOUNDS)
+    start = np.clip(np.log(np.asarray(initial, dtype=float)), low, high)
+    result = optimize.least_squares(residuals, start, bounds=(low, high), x_scale=1.0,
+                                    diff_step=1e-4)
+    c_t, c_n = (float(v) for v in np.exp(result.x))
+    dof = max(result.fun.size - 2, 1)
+    variance = float(result.fun @ result.fun) / dof
+    try:
+        covariance = np.linalg.inv(result.jac.T @ result.jac) * variance   # of log C
+        c_t_std, c_n_std = (float(math.sqrt(max(v, 0.0))) for v in np.diag(covariance))
+    except np.linalg.LinAlgError:
+        c_t_std = c_n_std = math.inf
+    spread = measured - measured.mean(axis=0)
+    r_squared = 1.0 - float(result.fun @ result.fun) / float(np.sum(spread * spread))
+    return FrictionEstimate(c_t=c_t, c_n=c_n, c_t_relative_std=c_t_std, c_n_relative_std=c_n_std,
+                            r_squared=r_squared,
+                            rms_residual=float(math.sqrt(np.mean(result.fun ** 2))),
+                            samples=int(fitted.sum()), evaluations=evaluations,
+                            success=bool(result.success), message=str(result.message))

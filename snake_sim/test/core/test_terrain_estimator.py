@@ -1,0 +1,90 @@
+"""The friction estimator against recorded simulator runs of known grounds.
+
+The data are what /joint_states would carry (positions, velocities, efforts at 100 Hz)
+from the servo-mode simulator (PD servos tracking a serpenoid; Störmer-Verlet at
+1 kHz); the estimator predicts the torques through the kinematic mode's RK4 on a
+2 ms grid from a spline of the samples, so the two agree only when the ground is the
+one the data came from.
+"""
+import numpy as np
+import pytest
+
+from snake_description.description import load_description
+from snake_gait.core import SerpenoidParams
+from snake_sim.core.friction import FrictionModel
+from snake_sim.core.model import SnakeModel
+from snake_sim.core.rollout import simulate
+from snake_sim.core.servo import ServoModel
+from snake_sim.core.terrain import estimate_viscous_friction
+
+DESCRIPTION = load_description()
+MODEL = SnakeModel.from_description(DESCRIPTION)
+GAIT = SerpenoidParams(alpha=0.5, beta=0.8, gamma=0.0, omega=3.0)
+WINDOW_S = 8.0          # s, 3.8 gait periods; the first 1 s is the estimator's burn-in
+SAMPLE_EVERY = 10       # 1 kHz physics -> 100 Hz joint states
+
+
+def joint_states(surface: str, gait: SerpenoidParams = GAIT):
+    """(t s, q rad, dq rad/s, tau N*m) at 100 Hz of a servo-mode run on ``surface``."""
+    ground = DESCRIPTION.surface(surface)
+    run = simulate(MODEL, FrictionModel(c_t=ground.c_t, c_n=ground.c_n), gait,
+                   duration=WINDOW_S, dt=1e-3, mode='servo',
+                   servo=ServoModel.from_description(DESCRIPTION), record=True)
+    every = slice(0, None, SAMPLE_EVERY)
+    return tuple(run.trajectory[key][every] for key in
+                 ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+
+
+@pytest.fixture(scope='module', params=['paper_efficient', 'low_ratio', 'paper_fig3'])
+def recorded(request):
+    return request.param, joint_states(request.param)
+
+
+@pytest.mark.slow
+def test_the_ground_the_data_came_from_is_found(recorded):
+    surface, (t, q, dq, tau) = recorded
+    truth = DESCRIPTION.surface(surface)
+    # The search starts from the default ground, not from the answer.
+    found = estimate_viscous_friction(MODEL, t, q, dq, tau, initial=(1.0, 10.0))
+    assert found.success, found.message
+    assert found.c_t == pytest.approx(truth.c_t, rel=0.02), found
+    assert found.c_n == pytest.approx(truth.c_n, rel=0.02), found
+    assert found.ratio == pytest.approx(truth.c_t / truth.c_n, rel=0.02)
+    assert found.r_squared > 0.999 and found.c_n_relative_std < 0.01
+
+
+@pytest.mark.slow
+def test_effort_noise_of_five_percent_of_the_rms_torque(recorded):
+    surface, (t, q, dq, tau) = recorded
+    truth = DESCRIPTION.surface(surface)
+    noise = np.random.default_rng(7).normal(0.0, 0.05 * np.sqrt(np.mean(tau ** 2)), tau.shape)
+    found = estimate_viscous_friction(MODEL, t, q, dq, tau + noise)
+    assert found.c_t == pytest.approx(truth.c_t, rel=0.05), found
+    assert found.c_n == pytest.approx(truth.c_n, rel=0.05), found
+    # The reported uncertainty covers the error it made (3 sigma).
+    assert abs(found.c_n / truth.c_n - 1.0) < 3.0 * found.c_n_relative_std + 1e-3, found
+    assert 0.99 < found.r_squared < 1.0
+
+
+@pytest.mark.slow
+def test_a_wrong_ground_explains_the_torques_worse():
+    t, q, dq, tau = joint_states('low_ratio')
+    found = estimate_viscous_friction(MODEL, t, q, dq, tau)
+    wrong = estimate_viscous_friction(MODEL, t, q, dq, joint_states('paper_fig3')[3])
+    assert found.rms_residual < 0.1 * wrong.rms_residual, (found, wrong)
+
+
+@pytest.mark.parametrize('change, message', [
+    (lambda t, q, dq, tau: (t, q, dq, np.where(np.arange(tau.size).reshape(tau.shape) == 5,
+                                                 np.nan, tau)), 'efforts: 1 values not finite'),
+    (lambda t, q, dq, tau: (t, np.zeros_like(q), np.zeros_like(dq), tau), 'do not move'),
+    (lambda t, q, dq, tau: (t[:50], q[:50], dq[:50], tau[:50]), 'a longer window'),
+    (lambda t, q, dq, tau: (t, q[:, :-1], dq[:, :-1], tau[:, :-1]), 'the model has 8'),
+    (lambda t, q, dq, tau: (t[::-1], q, dq, tau), 'times must increase'),
+])
+def test_a_window_that_cannot_be_fitted_says_why(change, message):
+    t = np.arange(0.0, 3.0, 0.01)
+    q = 0.5 * np.sin(3.0 * t[:, None] + 0.8 * np.arange(8))
+    dq = 1.5 * np.cos(3.0 * t[:, None] + 0.8 * np.arange(8))
+    with pytest.raises(ValueError, match=message):
+        estimate_viscous_friction(MODEL, *change(t, q, dq, np.ones_like(q)))
