@@ -23,8 +23,9 @@ so the torques' shape, depends on the ratio. A travelling wave gives both. A bod
 rest gives nothing (zero torque at any ground): refused. A body whose shape does not
 change (a rigid turn) cannot separate C_T from C_N either.
 
-Coulomb friction (mu_T, mu_N) and the model odometry, node and terrain-adaptive gait
-of issue 13 are not here yet.
+Odometry without motion capture: :func:`model_odometry` integrates the base motion
+the model predicts (on the estimated ground) to a pose. Coulomb friction (mu_T,
+mu_N), the node and the terrain-adaptive gait of issue 13 are not here yet.
 """
 from __future__ import annotations
 
@@ -77,21 +78,51 @@ class JointMotion:
         self.joint_acceleration = spline(self.grid[::2], 2)
 
 
-def predicted_joint_torques(model, friction: FrictionModel, motion: JointMotion,
-                            rotor_inertia: float = 0.0) -> np.ndarray:
-    """N*m (K+1, n_joints) at the motion's whole steps: inverse dynamics of the measured
-    joint motion with the base the model predicts for ``friction``, from rest."""
+def _predicted_base(model, friction: FrictionModel, motion: JointMotion):
+    """(shape terms on the half-step grid, base momenta (K+1, 3), poses (K+1, 3) = (theta_1
+    rad, x m, y m) of link 1 and the tail tip): the base the model predicts for the
+    measured joint motion, from rest, starting at the origin with theta_1 = 0."""
     terms = kinematic.shape_terms(model, friction, motion.psi, motion.dpsi)
     h0 = kinematic.initial_momentum(terms[0])
     rate = kinematic.rate_function(model, friction, terms, scalar=True)
     momenta, stages = kinematic.rk4_momentum(rate, [float(v) for v in h0], motion.steps,
                                              motion.step_s)
-    pose = kinematic.rk4_pose(stages, np.zeros(3), motion.step_s)
+    return terms, momenta, kinematic.rk4_pose(stages, np.zeros(3), motion.step_s)
+
+
+def predicted_joint_torques(model, friction: FrictionModel, motion: JointMotion,
+                            rotor_inertia: float = 0.0) -> np.ndarray:
+    """N*m (K+1, n_joints) at the motion's whole steps: inverse dynamics of the measured
+    joint motion with the base the model predicts for ``friction``, from rest."""
+    terms, momenta, pose = _predicted_base(model, friction, motion)
     steps = slice(0, None, 2)
     _, _, tau = kinematic.reconstruct(model, friction, momenta, pose, terms[steps],
                                       motion.psi[steps], motion.dpsi[steps],
                                       motion.ddpsi[steps])
     return tau + rotor_inertia * motion.joint_acceleration
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelOdometry:
+    """Where the model says the body went: t s (K+1,); theta rad, link 1's heading; x, y m,
+    the tail tip (link 1's joint end); in a frame fixed where the window started (link 1
+    along +x at the tail tip, REP-105's odom: it starts at the robot, then drifts)."""
+    t: np.ndarray
+    theta: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+
+
+def model_odometry(model, friction: FrictionModel, t, q, dq,
+                   step_s: float = MODEL_STEP_S) -> ModelOdometry:
+    """The base motion ``model`` on ``friction`` predicts for the measured joints (t s,
+    q rad, dq rad/s as for :func:`estimate_viscous_friction`), integrated to a pose. The
+    base starts from rest: its first ~1/C_N s carry that transient (start the figures
+    after it)."""
+    t, q, dq, _ = check_window(t, q, dq, np.zeros_like(np.asarray(q, dtype=float)))
+    motion = JointMotion(t, q, dq, step_s)
+    _, _, pose = _predicted_base(model, friction, motion)
+    return ModelOdometry(motion.grid[::2], pose[:, 0], pose[:, 1], pose[:, 2])
 
 
 def check_window(t, q, dq, tau) -> tuple[np.ndarray, ...]:

@@ -15,7 +15,7 @@ from snake_sim.core.friction import FrictionModel
 from snake_sim.core.model import SnakeModel
 from snake_sim.core.rollout import simulate
 from snake_sim.core.servo import ServoModel
-from snake_sim.core.terrain import estimate_viscous_friction
+from snake_sim.core.terrain import estimate_viscous_friction, model_odometry
 
 DESCRIPTION = load_description()
 MODEL = SnakeModel.from_description(DESCRIPTION)
@@ -88,3 +88,45 @@ def test_a_window_that_cannot_be_fitted_says_why(change, message):
     dq = 1.5 * np.cos(3.0 * t[:, None] + 0.8 * np.arange(8))
     with pytest.raises(ValueError, match=message):
         estimate_viscous_friction(MODEL, *change(t, q, dq, np.ones_like(q)))
+
+
+def pose_at(times, theta, x, y, when):
+    return np.array([np.interp(when, times, v) for v in (theta, x, y)])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('gamma', [0.0, 0.2], ids=['straight', 'turning'])
+def test_model_odometry_on_the_estimated_ground_follows_the_simulated_body(gamma):
+    gait = SerpenoidParams(alpha=0.5, beta=0.8, gamma=gamma, omega=3.0)
+    ground = DESCRIPTION.surface('paper_efficient')
+    run = simulate(MODEL, FrictionModel(c_t=ground.c_t, c_n=ground.c_n), gait, duration=12.0,
+                   dt=1e-3, mode='servo', servo=ServoModel.from_description(DESCRIPTION),
+                   record=True)
+    truth = run.trajectory
+    t, q, dq, tau = (truth[k][::SAMPLE_EVERY] for k in
+                     ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+    found = estimate_viscous_friction(MODEL, t, q, dq, tau)
+    odometry = model_odometry(MODEL, FrictionModel(c_t=found.c_t, c_n=found.c_n), t, q, dq)
+
+    # From 2 s on (the predicted base starts from rest), over whole gait periods, in the
+    # frame of the true pose at 2 s: net displacement (speed) and heading change.
+    start = 2.0
+    end = start + np.floor((t[-1] - start) * gait.omega / (2 * np.pi)) * 2 * np.pi / gait.omega
+    true_pose = [pose_at(truth['t'], truth['base_heading'], truth['base_x'], truth['base_y'], w)
+                 for w in (start, end)]
+    odom_pose = [pose_at(odometry.t, odometry.theta, odometry.x, odometry.y, w)
+                 for w in (start, end)]
+    turn = true_pose[0][0] - odom_pose[0][0]
+    rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    true_move = true_pose[1][1:] - true_pose[0][1:]
+    odom_move = rotation @ (odom_pose[1][1:] - odom_pose[0][1:])
+    travelled = np.linalg.norm(true_move)
+    assert travelled > 0.1                                   # it got somewhere
+    assert np.linalg.norm(odom_move) == pytest.approx(travelled, rel=0.03)
+    assert np.linalg.norm(odom_move - true_move) < 0.03 * travelled
+    drift_deg = np.degrees(abs((odom_pose[1][0] - odom_pose[0][0])
+                               - (true_pose[1][0] - true_pose[0][0])))
+    print(f"odometry {gamma}: distance error {np.linalg.norm(odom_move) / travelled - 1:+.4f}, "
+          f"position error {np.linalg.norm(odom_move - true_move) / travelled:.4f}, "
+          f"heading drift {drift_deg / travelled:.3f} deg/m over {travelled:.3f} m")
+    assert drift_deg / travelled < 5.0, drift_deg
