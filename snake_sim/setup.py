@@ -21,6 +21,7 @@ setup(
         'record = snake_sim.record:main',
         'report = snake_sim.report:main',
         'study = snake_sim.study:main',
+        'terrain_estimator = snake_sim.terrain_node:main',
     ],
         # The module emulator's hardware-in-the-loop body (snake_hw_bridge loads it by name).
         'snake_hw_bridge.emulator_bodies': [

@@ -70,6 +70,8 @@ LOOPBACK = NodeSpec('snake_hw_bridge', 'bridge_loopback', 'bridge_loopback',
 # Optional in both stacks (launch argument ``record:=true``, starter option);
 # the bag path is passed as its command-line argument, see :func:`command_line`.
 RECORDER = NodeSpec('snake_sim', 'record', 'recorder')
+# Optional in both stacks (``terrain:=true``): the ground's friction from /joint_states.
+TERRAIN = NodeSpec('snake_sim', 'terrain_estimator', 'terrain_estimator')
 
 # Order is start order: the robot side (sim or bridge) comes up before the gait
 # so the first trajectory is not lost; the monitor last.
@@ -98,7 +100,7 @@ class LaunchArgument:
 
     ``nodes``: the argument is each of these nodes' parameter of the same name,
     given after its parameter files; empty: read by the launcher itself
-    (``record``, ``bag``, ``params_file``, ``emulator``, ``loopback``).
+    (``record``, ``terrain``, ``bag``, ``params_file``, ``emulator``, ``loopback``).
     ``choices``: the only values accepted (an enumerated argument:
     ``DeclareLaunchArgument(choices=...)`` in the launch files); ``check``:
     raises ValueError for a bad free-form value.
@@ -125,6 +127,9 @@ class LaunchArgument:
 def _common_arguments(stack_name: str, stamp: str) -> tuple[LaunchArgument, ...]:
     return (
         LaunchArgument('record', 'false', 'true: also run the bag recorder (snake_sim record)',
+                       choices=TRUE_FALSE),
+        LaunchArgument('terrain', 'false', 'true: also run the friction estimator '
+                       '(snake_sim terrain_estimator: C_T, C_N from /joint_states)',
                        choices=TRUE_FALSE),
         LaunchArgument('bag', default_bag_path(stack_name, stamp),
                        f'bag directory to create when record:=true (default under '
@@ -272,6 +277,8 @@ def stack_processes(stack_name: str, settings: Mapping[str, str],
     """
     arguments = tuple(arguments or launch_arguments(stack_name))
     specs = list(stack(stack_name, record=settings['record'] == 'true'))
+    if settings.get('terrain') == 'true':
+        specs.insert(len(specs) - (specs[-1] == RECORDER), TERRAIN)    # before the recorder
     if stack_name == 'hardware':
         if settings['loopback'] == 'true':
             specs[specs.index(BRIDGE)] = LOOPBACK

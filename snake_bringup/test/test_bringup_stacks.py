@@ -57,6 +57,15 @@ def test_recorder_only_when_asked():
     assert recorded[-1][1][1:3] == ['--output', '/tmp/b']
 
 
+def test_terrain_estimator_only_when_asked_and_before_the_recorder():
+    plain = [spec.name for spec, _ in stacks.stack_command_lines('hardware', INSTALL)]
+    assert 'terrain_estimator' not in plain
+    both = stacks.stack_command_lines('sim', INSTALL, terrain=True, record=True, bag='/tmp/b')
+    assert [spec.name for spec, _ in both][-2:] == ['terrain_estimator', 'recorder']
+    with pytest.raises(ValueError, match="terrain:='maybe' is not one of true, false"):
+        stacks.stack_command_lines('sim', INSTALL, terrain='maybe')
+
+
 def test_both_stacks_share_gait_and_monitor_files():
     sim = {s.executable: s for s in stacks.STACKS['sim']}
     hardware = {s.executable: s for s in stacks.STACKS['hardware']}

@@ -131,8 +131,10 @@ def test_loopback_hardware_stack_runs_end_to_end_and_ends_with_the_bridge(ros_en
         assert ros_node.spin_until(
             lambda: len(states) > 300 and np.ptp([s.position[0] for s in states[-300:]]) > 0.5,
             60), f'joints do not swing: {states[-1].position if states else "no states"}'
+        # Deadline, not a bound: whole gait periods in the monitor's window take longer
+        # on a loaded machine (it once missed 60 s while another suite ran beside it).
         assert spin_until_value(ros_node, statuses, 'power_in',
-                                lambda p: math.isfinite(p) and p > 0, 60), statuses
+                                lambda p: math.isfinite(p) and p > 0, 180), statuses
         assert spin_until_value(ros_node, statuses, 'tracking_error_rms',
                                 math.isfinite, 30), statuses
         assert list(states[-1].name) == [f'joint_{k}' for k in range(1, 9)]

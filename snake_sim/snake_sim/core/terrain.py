@@ -195,3 +195,75 @@ def estimate_viscous_friction(model, t, q, dq, tau, *, initial=(1.0, 10.0),
                             rms_residual=float(math.sqrt(np.mean(result.fun ** 2))),
                             samples=int(fitted.sum()), evaluations=evaluations,
                             success=bool(result.success), message=str(result.message))
+
+
+POOR_FIT_R_SQUARED = 0.9     # below: the model does not explain the torques (wrong model?)
+
+
+class JointStateWindow:
+    """The last ``window_s`` seconds (message stamps) of joint states for the estimator,
+    and when the next estimate is due (every ``period_s`` seconds of stamps, so a bag
+    played fast or a slow sim gives the same estimates as real time).
+
+    push() refuses a sample with non-finite values (counted in ``refused``, reason in
+    ``last_refusal``: the window keeps the good ones); a stamp that goes back (a bag
+    looped, a sim reset) restarts the window.
+    """
+
+    def __init__(self, window_s: float, period_s: float):
+        for name, value in (('window_s', window_s), ('period_s', period_s)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be > 0 s, got {value!r}')
+        self.window_s, self.period_s = float(window_s), float(period_s)
+        self._samples: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._estimated_at = -math.inf
+        self.refused = 0
+        self.restarts = 0
+        self.last_refusal = ''
+
+    def push(self, t: float, q, dq, tau) -> None:
+        values = [np.asarray(x, dtype=float) for x in (q, dq, tau)]
+        if not all(np.all(np.isfinite(v)) for v in values) or not math.isfinite(t):
+            self.refused += 1
+            self.last_refusal = f'joint state at {t:.3f} s has non-finite values'
+            return
+        if self._samples and t <= self._samples[-1][0]:
+            self.restarts += 1
+            self._samples.clear()
+            self._estimated_at = -math.inf
+        self._samples.append((float(t), *values))
+        # The oldest sample goes once the next one still spans the window: the window is
+        # at least window_s long (a missing sample lengthens it by its gap).
+        while len(self._samples) > 1 and self._samples[-1][0] - self._samples[1][0] >= self.window_s:
+            self._samples.pop(0)
+
+    @property
+    def span_s(self) -> float:
+        return self._samples[-1][0] - self._samples[0][0] if self._samples else 0.0
+
+    @property
+    def last_stamp_s(self) -> float | None:
+        return self._samples[-1][0] if self._samples else None
+
+    def due(self) -> bool:
+        """A full window, and ``period_s`` of stamps since the last estimate."""
+        return (self.span_s >= self.window_s - 1e-9
+                and self._samples[-1][0] - self._estimated_at >= self.period_s - 1e-9)
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(t, q, dq, tau) of the window; the next estimate is due ``period_s`` later."""
+        self._estimated_at = self._samples[-1][0]
+        t = np.array([s[0] for s in self._samples])
+        return (t, *(np.array([s[k] for s in self._samples]) for k in (1, 2, 3)))
+
+
+def estimate_status(estimate: FrictionEstimate | None, error: str | None) -> tuple[str, str]:
+    """('ok' | 'poor fit' | 'no estimate', reason) for the diagnostics of a node."""
+    if error:
+        return 'no estimate', error
+    if estimate is None:
+        return 'no estimate', 'waiting for a full window of joint states'
+    if not estimate.success or estimate.r_squared < POOR_FIT_R_SQUARED:
+        return 'poor fit', (f'R^2 {estimate.r_squared:.3f} (below {POOR_FIT_R_SQUARED}) or the '
+                            f'fit did not converge: {estimate.message}')
+    return 'ok', f'C_T {estimate.c_t:.4g} 1/s, C_N {estimate.c_n:.4g} 1/s, R^2 {estimate.r_squared:.4f}'

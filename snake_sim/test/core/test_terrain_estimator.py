@@ -15,7 +15,13 @@ from snake_sim.core.friction import FrictionModel
 from snake_sim.core.model import SnakeModel
 from snake_sim.core.rollout import simulate
 from snake_sim.core.servo import ServoModel
-from snake_sim.core.terrain import estimate_viscous_friction, model_odometry
+from snake_sim.core.terrain import (
+    FrictionEstimate,
+    JointStateWindow,
+    estimate_status,
+    estimate_viscous_friction,
+    model_odometry,
+)
 
 DESCRIPTION = load_description()
 MODEL = SnakeModel.from_description(DESCRIPTION)
@@ -130,3 +136,32 @@ def test_model_odometry_on_the_estimated_ground_follows_the_simulated_body(gamma
           f"position error {np.linalg.norm(odom_move - true_move) / travelled:.4f}, "
           f"heading drift {drift_deg / travelled:.3f} deg/m over {travelled:.3f} m")
     assert drift_deg / travelled < 5.0, drift_deg
+
+
+def test_the_window_goes_by_stamps_and_keeps_the_good_samples():
+    window = JointStateWindow(window_s=1.0, period_s=0.5)
+    ones = np.ones(8)
+    for k in range(101):                                   # 1 s of 100 Hz stamps
+        window.push(0.01 * k, ones, ones, np.nan * ones if k == 50 else ones)
+    assert window.refused == 1 and 'non-finite' in window.last_refusal
+    assert window.span_s == pytest.approx(1.0) and window.due()
+    t, q, dq, tau = window.take()
+    assert len(t) == 100 and q.shape == (100, 8) and np.all(np.isfinite(tau))
+    assert t[0] == 0.0 and t[-1] == pytest.approx(1.0)
+    assert not window.due()                                # next one 0.5 s of stamps later
+    for k in range(101, 151):
+        window.push(0.01 * k, ones, ones, ones)
+    assert window.due() and 1.0 <= window.span_s <= 1.0 + 0.02    # one missing sample
+    window.push(0.2, ones, ones, ones)                     # stamps went back: a new window
+    assert window.restarts == 1 and window.span_s == 0.0 and not window.due()
+    with pytest.raises(ValueError, match='window_s must be > 0'):
+        JointStateWindow(window_s=0.0, period_s=1.0)
+
+
+def test_the_status_says_why_there_is_no_good_estimate():
+    assert estimate_status(None, None) == ('no estimate', 'waiting for a full window of joint states')
+    assert estimate_status(None, 'the joints do not move')[0] == 'no estimate'
+    good = FrictionEstimate(1.0, 10.0, 0.01, 0.01, 0.999, 0.01, 500, 9, True, 'ok')
+    assert estimate_status(good, None)[0] == 'ok'
+    poor = FrictionEstimate(1.0, 10.0, 0.01, 0.01, 0.5, 0.01, 500, 9, True, 'ok')
+    assert estimate_status(poor, None)[0] == 'poor fit'

@@ -1,0 +1,100 @@
+"""The installed ``terrain_estimator`` as its own process, fed /joint_states by this test.
+
+The joint states are a recorded servo-mode run on paper_fig3 (C_T 12, C_N 20 1/s; the
+node's search starts from the default ground, C_T 1, C_N 10), stamped as recorded and
+published at twice real time: the node's windows go by message stamps.
+"""
+import math
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from snake_description.description import load_description
+from snake_description.interface import DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC
+from snake_gait.core import SerpenoidParams
+from snake_sim.core.friction import FrictionModel
+from snake_sim.core.model import SnakeModel
+from snake_sim.core.rollout import simulate
+from snake_sim.core.servo import ServoModel
+
+DESCRIPTION = load_description()
+NAME = 'snake_sim: terrain_estimator'
+PARAMS = {'window_s': 5.0, 'period_s': 2.0, 'stale_after_s': 1.0, 'publish_rate_hz': 5.0}
+
+
+def recorded(surface: str, duration_s: float = 12.0):
+    ground = DESCRIPTION.surface(surface)
+    run = simulate(SnakeModel.from_description(DESCRIPTION),
+                   FrictionModel(c_t=ground.c_t, c_n=ground.c_n),
+                   SerpenoidParams(alpha=0.5, beta=0.8, gamma=0.0, omega=3.0),
+                   duration=duration_s, dt=1e-3, mode='servo',
+                   servo=ServoModel.from_description(DESCRIPTION), record=True)
+    return tuple(run.trajectory[k][::10] for k in
+                 ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+
+
+def latest(statuses):
+    return {kv.key: kv.value for kv in statuses[-1].status[0].values} if statuses else {}
+
+
+@pytest.mark.slow
+def test_the_node_estimates_the_ground_of_the_joint_states_it_hears(ros_node, launch_node):
+    t, q, dq, tau = recorded('paper_fig3')
+    node = launch_node('snake_sim', 'terrain_estimator', params=PARAMS)
+    node.wait_for_output('terrain_estimator: window 5 s', timeout=60)
+    publisher = ros_node.create_publisher(JointState, JOINT_STATES_TOPIC, QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    arrays = ros_node.collect(Float64MultiArray, '/terrain_estimator/friction')
+    statuses = []
+    ros_node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, lambda m: statuses.append(m)
+                                 if m.status and m.status[0].name == NAME else None, 50)
+    assert ros_node.wait_for_match(publisher, 20)
+    names = list(DESCRIPTION.joint_names)
+    base_ns = 1_700_000_000 * 10**9
+    sent = [0]
+
+    def publish():
+        for _ in range(2):      # 200 Hz of stamps: twice real time, estimates still keep up
+            k = sent[0]
+            if k >= len(t):
+                return
+            msg = JointState(name=names, position=list(q[k]), velocity=list(dq[k]),
+                             effort=list(tau[k]))
+            if k == 100:                    # one bad sample: left out, counted
+                msg.effort = [math.nan] * len(names)
+            ns = base_ns + int(round(t[k] * 1e9))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+            publisher.publish(msg)
+            sent[0] += 1
+
+    timer = ros_node.create_timer(0.01, publish)
+    assert ros_node.spin_until(lambda: len(arrays) >= 2, 120), (len(arrays), sent, node.output())
+    ros_node.destroy_timer(timer)
+    c_t, c_n, c_t_std, c_n_std, r_squared = arrays[-1].data
+    assert arrays[-1].layout.dim[0].label == 'c_t,c_n,c_t_relative_std,c_n_relative_std,r_squared'
+    assert c_t == pytest.approx(12.0, rel=0.02) and c_n == pytest.approx(20.0, rel=0.02)
+    assert r_squared > 0.999 and 0 < c_n_std < 0.01
+
+    assert ros_node.spin_until(lambda: latest(statuses).get('state') == 'ok'
+                               and int(latest(statuses)['estimates']) >= 2, 30), statuses[-1:]
+    values = latest(statuses)
+    assert float(values['c_t']) == pytest.approx(12.0, rel=0.02)
+    assert int(values['refused_samples']) == 1
+    # Silent joint states: stale, the estimate kept.
+    assert ros_node.spin_until(lambda: latest(statuses).get('state') == 'stale', 30)
+    assert float(latest(statuses)['c_n']) == pytest.approx(20.0, rel=0.02)
+    assert node.stop() == 0
+
+
+@pytest.mark.parametrize('param, value, message', [
+    ('window_s', -1.0, 'window_s must be a number > 0'),
+    ('burn_in_s', 9.0, 'must be shorter than window_s'),
+    ('surface', 'ice', 'ice'),
+])
+def test_a_bad_parameter_gives_one_line_and_exit_2(launch_node, param, value, message):
+    node = launch_node('snake_sim', 'terrain_estimator', params={param: value})
+    assert node.wait_exit(60) == 2, node.output()
+    assert message in node.output()
