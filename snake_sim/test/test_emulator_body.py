@@ -21,7 +21,7 @@ from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator, serpenoid
 from snake_hw_bridge.core import protocol as proto
 from snake_hw_bridge.core.bridge import BridgeSettings
 from snake_hw_bridge.core.emulator import EmulatorCore, FaultInjection, make_body
-from snake_hw_bridge.core.loopback import LoopbackRig, virtual_config
+from snake_hw_bridge.core.loopback import LoopbackRig, SimulatedClock, virtual_config
 from snake_hw_bridge.core.servo_model import INTERPOLATION_HORIZON_S, Drive, ServoParams
 from snake_sim.core import SnakeStepper
 from snake_sim.emulator_body import DynamicsBody
@@ -50,12 +50,6 @@ WAIT_S = 3.0
 TRACKING_ERROR_RAD = 0.02
 
 
-class SimulatedClock:
-    def __init__(self, now: float = 1000.0):
-        self.now = now
-
-    def __call__(self) -> float:
-        return self.now
 
 
 def dynamics_body() -> DynamicsBody:

@@ -17,6 +17,17 @@ from .emulator import EmulatorCore, FaultInjection
 from .protocol import SYNC_ID
 
 
+class SimulatedClock:
+    """A clock the test moves by hand (``clock.now += dt``): the ``clock`` argument of the
+    bridge and emulator cores, so a rig runs in lock step on any machine load."""
+
+    def __init__(self, now: float = 1000.0):
+        self.now = now
+
+    def __call__(self) -> float:
+        return self.now
+
+
 def virtual_config(bitrate: int = 1_000_000) -> BusConfig:
     """A virtual bus of its own (channel names are process-global)."""
     return BusConfig('virtual', f'snake-loopback-{uuid.uuid4().hex[:12]}', bitrate)

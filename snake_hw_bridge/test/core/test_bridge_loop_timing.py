@@ -25,7 +25,7 @@ from snake_hw_bridge import conversions
 from snake_hw_bridge.core import protocol as proto
 from snake_hw_bridge.core.bridge import BridgeSettings, BridgeState
 from snake_hw_bridge.core.diagnostics import Level
-from snake_hw_bridge.core.loopback import LoopbackRig, virtual_config
+from snake_hw_bridge.core.loopback import LoopbackRig, SimulatedClock, virtual_config
 from snake_hw_bridge.core.trajectory import MAX_TRAJECTORY_POINTS, STEP_DT_BOUND_S
 
 DESCRIPTION = load_description()
@@ -38,12 +38,6 @@ APPLY_TIMEOUT_S = 2.0
 WAIT_S = 5.0
 
 
-class SimulatedClock:
-    def __init__(self, now: float = 1000.0):
-        self.now = now
-
-    def __call__(self) -> float:
-        return self.now
 
 
 def wait_until(predicate, timeout_s: float) -> bool:
