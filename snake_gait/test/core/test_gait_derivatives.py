@@ -64,15 +64,15 @@ def windows_around(count, size, reach):
 def derivative_check(q, dq, ddq, h):
     """(velocity error, its tolerance, acceleration error, its tolerance) at samples 1..K-2."""
     d3 = third_differences(q, h)
-    near = np.array([d3[w] for w in windows_around(len(q), len(d3), 2)])    # within k-2..k+2
     wider = np.array([d3[w] for w in windows_around(len(q), len(d3), 3)])   # within k-3..k+3
     v_error = np.abs(dq[1:-1] - (q[2:] - q[:-2]) / (2 * h))
     a_error = np.abs(ddq[1:-1] - (dq[2:] - dq[:-2]) / (2 * h))
     # h^2/6 max|q'''| bounds the central difference's error; the third differences
-    # average q''' over four samples, so where q''' jumps (a slew or ramp starts) they
-    # fall below its one-sided maximum: a margin of 3 (2 failed by 2 % at a slew start,
-    # the @example below) still leaves the bound ~1e5 below a missing term (4.9 rad/s).
-    v_tol = h * h / 6.0 * 3.0 * np.abs(near).max(axis=0) + FLOOR
+    # average q''' over four samples, so where q''' jumps (a slew or ramp starts) the
+    # ones next to the sample miss its one-sided maximum: the window k-3..k+3 (as for
+    # the acceleration) and a margin of 3 (k-2..k+2 with 2 failed by 2-3 % at slew
+    # starts, the @examples below) still leave the bound ~1e5 below a missing term.
+    v_tol = h * h / 6.0 * 3.0 * np.abs(wider).max(axis=0) + FLOOR
     d4 = np.diff(d3, axis=0) / h                                            # fourth differences
     d4_near = np.array([d4[w] for w in windows_around(len(q), len(d4), 3)[:-1]])
     # Where raw slopes turn (q''' jumps) the central difference of dq is only O(h): h times
@@ -158,7 +158,9 @@ def test_beta_slew_derivatives_are_exact_and_converge_as_h_squared():
 
 @settings(max_examples=8, deadline=None, derandomize=True)
 @example(alpha=0.0, beta=1.0, gamma=0.0, omega=0.0, change_at=1.0, stop_at=1.5,
-         amplitude_rate=1.5625, omega_rate=4.0, ramp_time=1.0)     # a slew start, CI run
+         amplitude_rate=1.5625, omega_rate=4.0, ramp_time=1.0)     # slew starts, CI runs
+@example(alpha=0.37587431611394445, beta=1.109375, gamma=0.0, omega=0.0, change_at=1.0,
+         stop_at=1.5, amplitude_rate=1.609375, omega_rate=4.0, ramp_time=0.32441060281157397)
 @given(alpha=st.floats(0.0, 0.7), beta=st.floats(-1.5, 1.5), gamma=st.floats(-0.15, 0.15),
        omega=st.floats(-4.0, 4.0), change_at=st.floats(0.0, 1.0), stop_at=st.floats(0.5, 1.6),
        amplitude_rate=st.floats(0.2, 2.0), omega_rate=st.floats(0.5, 8.0),
