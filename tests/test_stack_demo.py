@@ -177,6 +177,9 @@ def test_demo_records_the_stack_and_reports_what_the_dynamics_core_predicts(ros_
     # a -30 W torque spike there (P_in off by up to 8 %).
     tolerances = {'speed': 0.02, 'power_loss': 0.02, 'loss_ratio': 0.02, 'power_in': 0.02,
                   'cost_of_transport': 0.02, 'tow_efficiency': 0.02}
+    # The README's figures (pytest -s): starved / unloaded - 1 per figure.
+    print('starved vs unloaded:', {key: f'{starved[key] / summary[key] - 1.0:+.1e}'
+                                   for key in tolerances if starved[key] and summary[key]})
     for key, tolerance in tolerances.items():
         assert starved[key] == pytest.approx(summary[key], rel=tolerance), (
             f'{key}: starved (RTF {starved["real_time_factor"]:.2f}, '

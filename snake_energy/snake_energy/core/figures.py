@@ -36,6 +36,8 @@ capture or /odom) and the joint angles: :func:`body_com_and_heading`.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # The body must turn by more than this over the window for a finite turning radius.
@@ -132,6 +134,15 @@ def cost_of_transport(power_in, total_mass, speed, gravity):
     with np.errstate(divide='ignore', invalid='ignore'):
         return _scalar(np.where(denominator > 0, np.asarray(power_in, dtype=float) / denominator,
                                 np.nan))
+
+
+def power_at_speed(power_in, speed, target_speed):
+    """W the same shape needs at ``target_speed``: P_in (V / V_measured)^2, from rate
+    independence (speed close to proportional to omega at a fixed shape, power to its
+    square); inf if it does not move forward."""
+    if not speed > 0:
+        return math.inf
+    return power_in * (target_speed / speed) ** 2
 
 
 def tow_power(total_mass, speed, *, c_t=None, mu_t=None, gravity=None):

@@ -29,6 +29,8 @@ import math
 
 import numpy as np
 
+from snake_energy.core.figures import power_at_speed
+
 from .serpenoid import SerpenoidParams
 
 
@@ -47,13 +49,6 @@ class Trial:
     power_in: float          # W, measured
     speed: float             # m/s, measured
     cost: float              # W, power needed at the target speed (inf if not moving)
-
-
-def power_at_speed(power_in: float, speed: float, target_speed: float) -> float:
-    """W the shape needs at ``target_speed``: P_in (V / V_measured)^2 (inf if not moving)."""
-    if not (speed > 0 and math.isfinite(power_in)):
-        return math.inf
-    return power_in * (target_speed / speed) ** 2
 
 
 class GaitTuner:
@@ -100,7 +95,8 @@ class GaitTuner:
     def tell(self, power_in: float, speed: float) -> Trial:
         """What :meth:`ask`'s gait measured: W and m/s over whole settled periods."""
         gait = self.ask()
-        cost = power_at_speed(power_in, speed, self.target_speed)
+        cost = (power_at_speed(power_in, speed, self.target_speed) if math.isfinite(power_in)
+                else math.inf)
         trial = Trial(gait, float(power_in), float(speed), cost)
         self.history.append(trial)
         self._pending = None
@@ -130,11 +126,6 @@ class GaitTuner:
             trial = dataclasses.replace(trial, gait=self._limited(trial.gait.alpha,
                                                                   trial.gait.beta, omega))
         return trial
-
-    @property
-    def current(self) -> SerpenoidParams:
-        """The centre of the search: the shape SPSA stands at, at the target speed."""
-        return self._gait(self._u)
 
     # -- internals ----------------------------------------------------------------------
     def _a_k(self) -> float:

@@ -29,6 +29,7 @@ mu_N), the node and the terrain-adaptive gait of issue 13 are not here yet.
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 
@@ -215,7 +216,8 @@ class JointStateWindow:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be > 0 s, got {value!r}')
         self.window_s, self.period_s = float(window_s), float(period_s)
-        self._samples: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
+        # A deque: the oldest sample leaves at nearly every push (100 Hz).
+        self._samples: collections.deque = collections.deque()
         self._estimated_at = -math.inf
         self.refused = 0
         self.restarts = 0
@@ -235,7 +237,7 @@ class JointStateWindow:
         # The oldest sample goes once the next one still spans the window: the window is
         # at least window_s long (a missing sample lengthens it by its gap).
         while len(self._samples) > 1 and self._samples[-1][0] - self._samples[1][0] >= self.window_s:
-            self._samples.pop(0)
+            self._samples.popleft()
 
     @property
     def span_s(self) -> float:

@@ -34,6 +34,7 @@ import math
 import numpy as np
 from scipy import optimize
 
+from snake_energy.core.figures import power_at_speed
 from snake_gait.core import PAPER_EFFICIENT_GAIT
 
 from .cases import RolloutCase
@@ -147,10 +148,8 @@ def solve_omega_for_speed(evaluate, case: RolloutCase, speed: float, *, omega_pr
 
 
 def required_power(figures: dict, speed: float) -> float:
-    """W, P_in scaled to reach ``speed`` at the same shape: P_in * (V / V_cm)^2 (inf if not moving)."""
-    if not figures['speed'] > 0:
-        return math.inf
-    return figures['power_in'] * (speed / figures['speed']) ** 2
+    """W, P_in scaled to reach ``speed`` at the same shape (figures.power_at_speed)."""
+    return power_at_speed(figures['power_in'], figures['speed'], speed)
 
 
 def shape_grid(bounds: Bounds, points: int) -> list[tuple[float, float]]:
