@@ -10,6 +10,12 @@ friction, so the reported torque is the one the motor would need. Between two
 setpoints the firmware moves the position reference on with the velocity
 setpoint (linear interpolation, as a drive's interpolated position mode does),
 for at most ``interpolation_horizon_s``, so a lost host does not drag it far.
+The horizon is five periods of the 100 Hz control loop, half the 100 ms
+watchdog: a horizon of one period (the old 10 ms) froze the reference for the
+rest of every late SYNC's gap, and the kd term then braked a joint moving at
+4 rad/s with ~2 N*m, so the torque fed back at each SYNC (sampled at the end of
+the gap) was the braking one and the mean of tau*dq came out negative (-0.8 W
+per joint at 100 Hz with 10 % jitter, where the load takes b<dq^2> = +0.44 W).
 Integrated
 by backward Euler on the linear PD-and-damping part (torque at the new state;
 when that torque saturates, the limit torque against implicit damping) at a
@@ -34,7 +40,7 @@ import enum
 
 import numpy as np
 
-INTERPOLATION_HORIZON_S = 0.01   # s, the firmware moves a reference on this long at most
+INTERPOLATION_HORIZON_S = 0.05   # s, the firmware moves a reference on this long at most
 MAX_SUBSTEPS = 40                # per advance() call; longer gaps take longer sub-steps
 
 

@@ -127,3 +127,27 @@ def test_a_long_gap_costs_a_bounded_number_of_sub_steps(monkeypatch):
     servos.advance(1.0)                   # 2000 sub-steps of 0.5 ms if uncapped
     assert len(ages) == MAX_SUBSTEPS
     assert servos.q[0] == pytest.approx(0.3, abs=1e-3)
+
+
+@pytest.mark.parametrize('rate_hz', [100.0, 75.0])
+def test_power_fed_back_at_sync_is_what_the_load_takes_when_syncs_come_late(rate_hz):
+    """Energy balance at the SYNC samples: over whole periods of a steady swing the
+    motor's mean power tau*dq is the damping's b<dq^2> (J's kinetic energy returns
+    each period), also when the SYNCs are late and jittered (a loaded host). A
+    reference that froze in the late part of each gap made the reported torque the
+    kd term's braking one and this mean negative."""
+    servos = bank(1)
+    amplitude, omega = 1.4, 3.0           # rad, rad/s: the gait's peak joint swing
+    rng = np.random.default_rng(1)
+    t, power, speed_squared = 0.0, [], []
+    periods = 6
+    while t < periods * 2 * math.pi / omega:
+        servos.set_reference(0, amplitude * math.sin(omega * t),
+                             amplitude * omega * math.cos(omega * t))
+        gap = (1.0 + 0.1 * rng.standard_normal()) / rate_hz
+        servos.advance(gap)
+        t += gap
+        if t > 2 * math.pi / omega:        # past the first period's start transient
+            power.append(servos.tau[0] * servos.dq[0])
+            speed_squared.append(servos.dq[0] ** 2)
+    assert np.mean(power) == pytest.approx(PARAMS.damping * np.mean(speed_squared), rel=0.05)
