@@ -158,8 +158,13 @@ def start_children(commands, env: dict, log_dir: Path) -> list[Child]:
 
 
 def stop_children(children: list[Child]) -> dict:
-    """Stop in reverse start order; {name: exit code}."""
-    return {child.name: child.stop() for child in reversed(children)}
+    """Stop in reverse start order, the recorder last; {name: exit code}.
+
+    The recorder records until the nodes whose topics it writes have stopped, so
+    the bag holds everything they published (stopped first, it lost the demo's
+    last /odom samples on a busy machine and the report had no speed)."""
+    order = sorted(reversed(children), key=lambda child: child.name == stacks.RECORDER.name)
+    return {child.name: child.stop() for child in order}
 
 
 def check_alive(children: list[Child]) -> None:

@@ -1,6 +1,9 @@
 """snake_bringup.stacks: the one list of processes, its command lines and files."""
 from __future__ import annotations
 
+import os
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -107,3 +110,32 @@ def test_sim_argument_defaults_are_the_file_defaults():
     for argument in stacks.launch_arguments('sim'):
         for spec in argument.nodes:
             assert str(files[spec][argument.name]) == argument.default, (spec, argument.name)
+
+
+def test_the_recorder_stops_after_the_nodes_it_records(tmp_path):
+    """Real processes: each writes its name when SIGINT reaches it, and waits for it
+    (a ready file says the handler is in place, so no signal arrives before it)."""
+    from snake_bringup.starter import start_children, stop_children
+    script = ('import pathlib, signal, sys, time\n'
+              'name, log = sys.argv[1], pathlib.Path(sys.argv[2])\n'
+              'def stop(*_):\n'
+              '    with log.open("a") as f: f.write(name + "\\n")\n'
+              '    sys.exit(0)\n'
+              'signal.signal(signal.SIGINT, stop)\n'
+              'pathlib.Path(sys.argv[3]).touch()\n'
+              'while True: time.sleep(0.05)\n')
+    order_log = tmp_path / 'stopped'
+    specs = stacks.stack('sim', record=True)
+    commands = [(spec, [sys.executable, '-c', script, spec.name, str(order_log),
+                        str(tmp_path / f'{spec.name}.ready')]) for spec in specs]
+    children = start_children(commands, dict(os.environ), tmp_path / 'logs')
+    try:
+        deadline = time.monotonic() + 60
+        while not all((tmp_path / f'{spec.name}.ready').exists() for spec in specs):
+            assert time.monotonic() < deadline, 'the stand-in processes did not start'
+            time.sleep(0.05)
+    finally:
+        codes = stop_children(children)
+    assert set(codes.values()) == {0}
+    stopped = order_log.read_text().split()
+    assert stopped == [spec.name for spec in reversed(specs[:-1])] + ['recorder']

@@ -103,25 +103,27 @@ def _report(program: str, error: BaseException) -> None:
 
 def run_node(*factories: Callable[[], object], program: str, args: Sequence[str] | None = None,
              start_failures: tuple[type[BaseException], ...] = (),
-             until: Callable[[], bool] | None = None, drain_s: float = 0.0) -> int:
+             until: Callable[[], bool] | None = None, drain_s: float = 0.0,
+             drained: Callable[[], bool] | None = None) -> int:
     """Build the nodes, spin them on one executor until stopped, destroy them: the exit code.
 
     ``factories`` are called in order, each returning a node (the loopback runs two in
     one process); ``program`` is the executable's name for the one-line reasons;
     ``args`` go to ``rclpy.init`` (None: ``sys.argv``). ``until`` ends the spin when it
     returns true (the recorder's ``--duration``); ``drain_s`` keeps taking messages that
-    long after the stop, with the timers cancelled (the recorder's in-transit messages).
+    long after the stop, with the timers cancelled (the recorder's in-transit messages),
+    or less: until ``drained`` returns true (the recorder: no message for a while).
     A process's main: it leaves SIGINT and SIGTERM ignored.
     """
     catch_stop_signals()
     try:
-        return _run(factories, program, args, start_failures, until, drain_s)
+        return _run(factories, program, args, start_failures, until, drain_s, drained)
     finally:
         for signum in STOP_SIGNALS:
             signal.signal(signum, signal.SIG_IGN)
 
 
-def _run(factories, program, args, start_failures, until, drain_s) -> int:
+def _run(factories, program, args, start_failures, until, drain_s, drained) -> int:
     if stop_requested():          # stopped while importing: nothing was started
         return EXIT_STOPPED
     import time
@@ -159,7 +161,7 @@ def _run(factories, program, args, start_failures, until, drain_s) -> int:
             executor.spin_once(timeout_sec=POLL_S)
         _cancel_timers(nodes)
         drain_end = time.monotonic() + drain_s
-        while time.monotonic() < drain_end:
+        while time.monotonic() < drain_end and not (drained is not None and drained()):
             executor.spin_once(timeout_sec=min(POLL_S, max(0.0, drain_end - time.monotonic())))
     except ExternalShutdownException:
         pass

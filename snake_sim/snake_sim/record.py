@@ -48,9 +48,12 @@ DEFAULT_TOPICS = (interface.TRAJECTORY_TOPIC, interface.JOINT_STATES_TOPIC,
                   interface.ODOM_TOPIC, interface.DIAGNOSTICS_TOPIC,
                   *interface.ENERGY_TOPICS)
 GRAPH_POLL_PERIOD_S = 0.2
-# After a stop request, keep taking messages this long: those the publishers
-# sent before the signal and still in transit are written, not lost.
-DRAIN_S = 0.25
+# After a stop request, keep taking messages until none came for DRAIN_QUIET_S
+# (at most DRAIN_S): those the publishers sent before the signal and still in
+# transit or queued behind a busy callback are written, not lost. A fixed
+# 0.25 s lost the last /odom samples of a demo whose recorder was starved of CPU.
+DRAIN_QUIET_S = 0.25
+DRAIN_S = 2.0
 # Deep enough for 1 kHz bursts while the Python callback is busy writing.
 SUBSCRIPTION_DEPTH = 200
 # The bag is flushed when its oldest unflushed message is FLUSH_PERIOD_S (0.5 s) old,
@@ -83,6 +86,7 @@ class Recorder(Node):
     def __init__(self, bag: BagWriter, topics: tuple[str, ...]):
         super().__init__('recorder')
         self._bag = bag
+        self.last_message_s = -math.inf    # time.monotonic() of the last message stored
         self.pending = list(dict.fromkeys(topics))
         self._recording = {}   # topic -> [subscription, message class, (reliability, durability)]
         # The graph is polled on the steady clock, /clock or not.
@@ -142,6 +146,7 @@ class Recorder(Node):
         else:
             stamp_ns = message_info.get('received_timestamp') or time.time_ns()
         self._bag.write(topic, stamp_ns, data)
+        self.last_message_s = time.monotonic()
 
 
 def parse_args(argv):
@@ -211,11 +216,22 @@ def main(args=None):
         node.poll_graph()
         return node
 
+    drain_started = []
+
+    def drained() -> bool:
+        """Quiet for DRAIN_QUIET_S since the stop request and since the last message."""
+        now = time.monotonic()
+        if not drain_started:
+            drain_started.append(now)
+        last = max([drain_started[0], *(node.last_message_s for node in recorders)])
+        return now - last >= DRAIN_QUIET_S
+
     try:
-        # run_node's handlers only request the stop, then DRAIN_S of messages in
-        # transit are still written (rclpy's would shut the context down at once).
+        # run_node's handlers only request the stop, then messages in transit are
+        # still written until the topics go quiet (rclpy's would shut down at once).
         code = run_node(make_recorder, program='record', args=argv,
-                        until=lambda: time.monotonic() >= deadline, drain_s=DRAIN_S)
+                        until=lambda: time.monotonic() >= deadline, drain_s=DRAIN_S,
+                        drained=drained)
     finally:
         bag.close()
     if code == 0:
