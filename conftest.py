@@ -279,7 +279,7 @@ def start_recording(ros_node, launch_node):
 
     def start(bag_path, *record_args: str, ready: str | None = None) -> Recording:
         publisher = ros_node.create_publisher(JointState, JOINT_STATES_TOPIC, reliable)
-        recorder = launch_node('snake_sim', 'record', '--output', str(bag_path), *record_args)
+        recorder = launch_node('snake_energy', 'record', '--output', str(bag_path), *record_args)
         recorder.wait_for_output(ready or rf'recording {JOINT_STATES_TOPIC} ', timeout=30)
         assert ros_node.wait_for_match(publisher, 10)
         return Recording(publisher, recorder, reliable)

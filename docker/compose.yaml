@@ -42,7 +42,7 @@ services:
   report:
     <<: *snake
     profiles: [report]
-    entrypoint: [/entrypoint.sh, ros2, run, snake_sim, report]
+    entrypoint: [/entrypoint.sh, ros2, run, snake_energy, report]
     command: [--help]
 
   # -- hardware set (can0 brought up on the host by tools/can_up.sh) -----

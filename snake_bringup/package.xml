@@ -7,6 +7,7 @@
   <maintainer email="maintainers@snake-robotics.invalid">Snake robotics maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>snake_description</exec_depend>
+  <exec_depend>snake_energy</exec_depend>
   <exec_depend>snake_gait</exec_depend>
   <exec_depend>snake_sim</exec_depend>
   <exec_depend>snake_hw_bridge</exec_depend>

@@ -12,5 +12,9 @@ setup(
     install_requires=['setuptools'],
     zip_safe=False,
     license='Apache-2.0',
-    entry_points={'console_scripts': []},
+    entry_points={'console_scripts': [
+        'energy_monitor = snake_energy.energy_monitor_node:main',
+        'record = snake_energy.record:main',
+        'report = snake_energy.report:main',
+    ]},
 )

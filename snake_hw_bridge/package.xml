@@ -8,7 +8,6 @@
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>snake_description</exec_depend>
-  <exec_depend>snake_gait</exec_depend>
   <!-- only for module_emulator's body_model:=dynamics (imported lazily) -->
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -18,8 +18,8 @@ setup(
     entry_points={'console_scripts': [
         'simulate = snake_sim.simulate:main',
         'sim_node = snake_sim.sim_node:main',
-        'record = snake_sim.record:main',
-        'report = snake_sim.report:main',
+        'record = snake_energy.record:main',
+        'report = snake_energy.report:main',
         'study = snake_sim.study:main',
         'terrain_estimator = snake_sim.terrain_node:main',
     ],

@@ -73,9 +73,9 @@ class Executable:
 
 EXECUTABLES = {e.name: e for e in [
     Executable('snake_gait', 'gait_node', r'\[gait_node\]: gait_node: \d+ joints'),
-    Executable('snake_gait', 'energy_monitor', r'\[energy_monitor\]: energy_monitor: window'),
+    Executable('snake_energy', 'energy_monitor', r'\[energy_monitor\]: energy_monitor: window'),
     Executable('snake_sim', 'sim_node', r'\[sim_node\]: sim_node: \d+ links'),
-    Executable('snake_sim', 'record', r'record: recording to', arguments=('--output', '{bag}')),
+    Executable('snake_energy', 'record', r'record: recording to', arguments=('--output', '{bag}')),
     Executable('snake_sim', 'terrain_estimator',
                r'\[terrain_estimator\]: terrain_estimator: window'),
     Executable('snake_hw_bridge', 'bridge_node', r'\[bridge_node\]: bridge_node: virtual',

@@ -31,8 +31,8 @@ import pytest
 
 from snake_description import interface
 from snake_description.description import load_description
+from snake_energy.core.energy import energy_figures
 from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator
-from snake_gait.core.energy import energy_figures
 
 DURATION_S = 10.0
 ROBOT = load_description()
@@ -50,7 +50,7 @@ def run_demo(ros_env, output, *arguments, timeout_s=300):
 
 
 def read_bag(path):
-    from snake_sim.bags.reader import BagReader
+    from snake_energy.bags.reader import BagReader
     messages = {}
     with BagReader(path) as bag:
         storage, topics = bag.storage, bag.topics

@@ -56,7 +56,7 @@ GAIT = NodeSpec('snake_gait', 'gait_node', 'gait_node', ('gait.yaml',))
 # the modules first, with the body straight (see docs/on_the_robot.md).
 GAIT_HARDWARE = NodeSpec('snake_gait', 'gait_node', 'gait_node',
                          ('gait.yaml', 'gait_hardware.yaml'))
-ENERGY_MONITOR = NodeSpec('snake_gait', 'energy_monitor', 'energy_monitor',
+ENERGY_MONITOR = NodeSpec('snake_energy', 'energy_monitor', 'energy_monitor',
                           ('energy_monitor.yaml',))
 SIM = NodeSpec('snake_sim', 'sim_node', 'sim_node', ('sim.yaml',))
 BRIDGE = NodeSpec('snake_hw_bridge', 'bridge_node', 'bridge_node', ('bridge.yaml',))
@@ -69,7 +69,7 @@ LOOPBACK = NodeSpec('snake_hw_bridge', 'bridge_loopback', 'bridge_loopback',
                     ('bridge.yaml', 'loopback.yaml'), remap_name=False)
 # Optional in both stacks (launch argument ``record:=true``, starter option);
 # the bag path is passed as its command-line argument, see :func:`command_line`.
-RECORDER = NodeSpec('snake_sim', 'record', 'recorder')
+RECORDER = NodeSpec('snake_energy', 'record', 'recorder')
 # Optional in both stacks (``terrain:=true``): the ground's friction from /joint_states.
 TERRAIN = NodeSpec('snake_sim', 'terrain_estimator', 'terrain_estimator')
 

@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 
 from snake_bringup import stacks
-from snake_sim.cli_types import nan_to_none, positive_number
+from snake_description.cli_types import nan_to_none, positive_number
 
 DEFAULT_DOMAIN_ID = 37
 DEFAULT_DEMO_DURATION_S = 20.0
@@ -376,7 +376,7 @@ def format_summary(summary: dict, duration_s: float) -> str:
 
 
 def run_report(bag: Path, output: Path, env: dict, root: Path) -> dict:
-    report_exe = stacks.package_prefix('snake_sim', root) / 'lib' / 'snake_sim' / 'report'
+    report_exe = stacks.package_prefix('snake_energy', root) / 'lib' / 'snake_energy' / 'report'
     done = subprocess.run([str(report_exe), str(bag), '--output', str(output), '--json'],
                           env=env, capture_output=True, text=True, timeout=REPORT_TIMEOUT_S)
     if done.returncode != 0:
@@ -408,7 +408,7 @@ def demo(options) -> int:
              'sim_node': ['-p', f'diagnostics_rate_hz:={DEMO_SIM_DIAGNOSTICS_HZ}']}
     commands = [(spec, argv + extra.get(spec.executable, [])) for spec, argv in commands]
     from snake_description import interface
-    from snake_sim.record import DEFAULT_TOPICS
+    from snake_energy.record import DEFAULT_TOPICS
     gait = next(spec for spec, _ in commands if spec.executable == 'gait_node')
     print(f'demo: starting {", ".join(spec.name for spec, _ in commands)} '
           f'(ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, logs in {log_dir})', flush=True)

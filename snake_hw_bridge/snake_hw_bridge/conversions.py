@@ -6,7 +6,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from snake_gait.conversions import duration_to_seconds, seconds_to_time, time_to_seconds
+from snake_description.conversions import duration_to_seconds, seconds_to_time, time_to_seconds
 
 from .core.bridge import JointStateSample
 from .core.diagnostics import DiagnosticItem

@@ -20,7 +20,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from snake_description import interface
-from snake_gait.conversions import duration_to_seconds, status_to_diagnostics
+from snake_description.conversions import duration_to_seconds, status_to_diagnostics
 
 from .core.stepper import SnakeState
 

@@ -38,9 +38,9 @@ from visualization_msgs.msg import MarkerArray
 from snake_description import interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
+from snake_energy.core.energy_ledger import EnergyLedger
 
 from . import conversions
-from .core.energy_ledger import EnergyLedger
 from .core.pacing import RealTimePacer
 from .core.sim_settings import LIVE_PARAMETERS, SimSettings
 from .core.trajectory_buffer import ReferenceStatus, TrajectoryBuffer, TrajectoryError

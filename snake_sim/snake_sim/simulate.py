@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from snake_description.cli_types import finite_number, nan_to_none, positive_number
 from snake_description.description import DescriptionError, load_description
 from snake_gait.core import PAPER_EFFICIENT_GAIT, SerpenoidParams
 
-from .cli_types import finite_number, nan_to_none, positive_number
 from .core.friction import FRICTION_KINDS, FrictionModel
 from .core.model import SnakeModel
 from .core.rollout import INTEGRATORS, MODES, simulate

@@ -26,10 +26,10 @@ import time
 import numpy as np
 import yaml
 
+from snake_description.cli_types import positive_number
 from snake_description.description import DescriptionError, load_description
 from snake_energy.core.figures import cost_of_transport
 
-from .cli_types import positive_number
 from .study_core import output, studies
 from .study_core.cache import DEFAULT_CACHE_DIR, NullCache, ResultCache
 from .study_core.cases import RolloutCase

@@ -32,10 +32,9 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from snake_description import interface
+from snake_description import conversions, interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
-from snake_gait import conversions
 
 from .core.model import SnakeModel
 from .core.terrain import (

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from snake_description.description import DescriptionError, load_description
-from snake_sim.core.energy_ledger import EnergyLedger, window_means
+from snake_energy.core.energy_ledger import EnergyLedger, window_means
 from snake_sim.core.pacing import RealTimePacer
 from snake_sim.core.sim_settings import SimSettings
 from snake_sim.core.trajectory_buffer import ReferenceStatus, TrajectoryBuffer, TrajectoryError

@@ -50,3 +50,34 @@ def test_the_dynamics_body_comes_from_the_simulator_plug_in():
         "body = make_body('dynamics', load_description(), physics_rate_hz=500.0)\n"
         "assert type(body).__module__ == 'snake_sim.emulator_body', type(body)")
     assert 'snake_sim.emulator_body' in modules
+
+
+# snake_energy measures the same way for simulation and hardware: it needs neither.
+ENERGY_FORBIDDEN = ('snake_sim', 'snake_gait', 'scipy.optimize')
+ENERGY_MODULES = ('snake_energy.core.energy', 'snake_energy.core.tracking',
+                  'snake_energy.core.energy_ledger', 'snake_energy.energy_monitor_node',
+                  'snake_energy.record', 'snake_energy.report', 'snake_energy.bags.report')
+
+
+@pytest.mark.parametrize('module', ENERGY_MODULES)
+def test_the_energy_package_needs_neither_the_simulator_nor_the_gait(module):
+    modules = loaded_after(f'import {module}')
+    assert sorted(m for m in modules for f in ENERGY_FORBIDDEN
+                  if m == f or m.startswith(f + '.')) == []
+
+
+def entry_point_module(package: str, executable: str) -> str:
+    from importlib.metadata import distribution
+    (entry,) = [e for e in distribution(package).entry_points
+                if e.group == 'console_scripts' and e.name == executable]
+    return entry.value.split(':')[0]
+
+
+def test_the_hardware_stack_never_imports_the_simulator():
+    """Every process of ``start hardware record:=true`` (the robot computer's set)."""
+    from snake_bringup import stacks
+    specs = stacks.stack('hardware', record=True)
+    assert {spec.package for spec in specs} == {'snake_gait', 'snake_hw_bridge', 'snake_energy'}
+    for spec in specs:
+        module = entry_point_module(spec.package, spec.executable)
+        assert forbidden_in(loaded_after(f'import {module}')) == [], (spec, module)

@@ -33,7 +33,11 @@ joints:
 
 servo:
   # PD servo model used by snake_sim's servo mode and the module emulator:
-  #   tau = clip(kp*(q_ref - q) + kd*(dq_ref - dq), -torque_limit, torque_limit)
+  #   tau = clip(kp*(q_ref - q) + kd*(dq_ref - dq), lower(dq), upper(dq))
+  # snake_sim (core/servo.py) bounds it by the torque-speed envelope of a geared
+  # DC motor (+-torque_limit braking, torque_limit*(1 - |dq|/velocity_limit)
+  # driving); the emulator's fixed-load servo (snake_hw_bridge servo_model.py)
+  # by the symmetric +-torque_limit, with |dq| <= velocity_limit.
   kp: 20.0                 # N*m/rad
   kd: 0.5                  # N*m*s/rad
   rotor_inertia: 0.0       # kg*m^2 reflected at the joint (0 = ignore)

@@ -12,8 +12,8 @@ import pytest
 
 from snake_description.description import load_description
 from snake_energy.core import figures
+from snake_energy.core.energy import energy_figures
 from snake_gait.core import SerpenoidParams
-from snake_gait.core.energy import energy_figures
 from snake_sim.core import FrictionModel, ServoModel, SnakeModel
 from snake_sim.core.rollout import simulate
 

@@ -1,8 +1,8 @@
 """The energy report of a bag: figures per gait segment, JSON, CSV and plots.
 
-ROS-free.  The figures are ``snake_gait.core.energy.energy_figures`` (the same
+ROS-free.  The figures are ``snake_energy.core.energy.energy_figures`` (the same
 code as the live energy monitor) over each segment of
-:mod:`snake_sim.bags.segments`; this module only cuts the series, picks the
+:mod:`snake_energy.bags.segments`; this module only cuts the series, picks the
 inputs and writes the files.  Output files (all in one directory, written to
 a temporary directory first and moved in only when every file is complete):
 
@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from snake_description import load_description
+from snake_description.cli_types import nan_to_none
+from snake_energy.core.energy import EnergyFigures, detect_period, energy_figures
 from snake_energy.core.figures import body_com_and_heading
-from snake_gait.core.energy import EnergyFigures, detect_period, energy_figures
 
-from ..cli_types import nan_to_none
 from . import plots
 from .reader import BagError, BagReader
 from .segments import Segment, segments_from_gait_status, segments_from_motion
@@ -233,7 +233,7 @@ def analyse(bag_path: str | Path, *, total_mass: float | None = None,
     diagnostics carry (the sim node's 'total_mass' and 'c_t' keys), which in
     turn override the description's total mass and default surface.
     align_clocks: shift header-stamped topics onto the joint-state clock by
-    their receive-latency offset (:func:`snake_sim.bags.series.read_series`).
+    their receive-latency offset (:func:`snake_energy.bags.series.read_series`).
     """
     with BagReader(bag_path) as bag:
         series = read_series(bag, align_clocks=align_clocks)

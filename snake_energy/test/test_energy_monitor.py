@@ -15,8 +15,8 @@ import pytest
 import snake_sim.core as sim_core
 from snake_description import interface
 from snake_description.description import load_description
+from snake_energy.core.energy import detect_period, energy_figures
 from snake_gait.core import PAPER_EFFICIENT_GAIT, serpenoid
-from snake_gait.core.energy import detect_period, energy_figures
 
 ROBOT = load_description()
 GAIT = PAPER_EFFICIENT_GAIT
@@ -89,7 +89,7 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
 
     exact, states = crawl
     steady = [s for s in states if s.t >= 2 * PERIOD - 1e-9]   # past the start-up transient
-    monitor = launch_node('snake_gait', 'energy_monitor', params={'window_s': 100.0})
+    monitor = launch_node('snake_energy', 'energy_monitor', params={'window_s': 100.0})
     monitor.wait_for_output('energy_monitor: window', timeout=30)
     diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
     figure_msgs = {name: ros_node.collect(Float64, f'/energy_monitor/{name}')

@@ -12,7 +12,7 @@ fraction of a second; this module gets it back:
   bag (storage file + ``metadata.yaml``) with rosbags' ``Writer``;
 * :func:`recover_bag` does that in place (``record --recover BAG``), keeping
   the original storage file as ``<file>.orig``;
-* :class:`snake_sim.bags.BagReader` salvages into a temporary directory when
+* :class:`snake_energy.bags.BagReader` salvages into a temporary directory when
   it is given an unfinished bag, so ``report`` reads one without changing it.
 
 What the library cannot do, written here: rosbags' MCAP reader needs the

@@ -33,7 +33,7 @@ def stamp(t):
 
 @pytest.mark.slow
 def test_reports_the_tracking_error_of_a_lagging_body(launch_node, ros_node):
-    monitor = launch_node('snake_gait', 'energy_monitor',
+    monitor = launch_node('snake_energy', 'energy_monitor',
                           params={'period_s': 2 * math.pi / OMEGA, 'window_s': 5.0,
                                   'publish_rate_hz': 2.0})
     monitor.wait_for_output('energy_monitor: window', timeout=30)

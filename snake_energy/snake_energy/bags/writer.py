@@ -10,7 +10,7 @@ Crash safety: what was written reaches the disk at least every
 ``flush_period_s`` (:meth:`BagWriter.flush`): MCAP closes the pending chunk,
 with a CRC-32 of its records, and fsyncs the file; sqlite3 commits (sqlite
 syncs on commit).  A recorder killed before :meth:`close` leaves a bag that
-:mod:`snake_sim.bags.recover` reads back to the last flush.
+:mod:`snake_energy.bags.recover` reads back to the last flush.
 """
 from __future__ import annotations
 

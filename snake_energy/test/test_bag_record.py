@@ -16,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosbags.interfaces import QosDurability, QosReliability
 
 from snake_description.interface import DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC
-from snake_sim.bags import BagReader, make_qos, recording_qos, subscription_matches
+from snake_energy.bags import BagReader, make_qos, recording_qos, subscription_matches
 
 PUBLISH_PERIOD_S = 0.005
 SENT_BEFORE_STOP = 150
@@ -87,7 +87,7 @@ def test_recorder_stopped_mid_recording_keeps_every_message(ros_node, start_reco
 def test_recorder_duration_sqlite3_and_missing_topics(launch_node, tmp_path):
     """--duration stops on its own; a topic never published is named; the bag opens."""
     bag_path = tmp_path / 'timed'
-    recorder = launch_node('snake_sim', 'record', '--output', str(bag_path), '--storage',
+    recorder = launch_node('snake_energy', 'record', '--output', str(bag_path), '--storage',
                            'sqlite3', '--duration', '0.5', '--topics', '/never_published')
     assert recorder.wait_exit(30) == 0, recorder.output()
     assert re.search(r'wrote 0 messages .*never published: /never_published',
@@ -105,7 +105,7 @@ def test_recorder_duration_sqlite3_and_missing_topics(launch_node, tmp_path):
 def test_recorder_bad_options_exit_2(launch_node, tmp_path, args, message):
     (tmp_path / 'existing').mkdir()
     paths = {'existing': tmp_path / 'existing', 'new': tmp_path / 'new'}
-    recorder = launch_node('snake_sim', 'record', *[a.format(**paths) for a in args])
+    recorder = launch_node('snake_energy', 'record', *[a.format(**paths) for a in args])
     assert recorder.wait_exit(30) == 2, recorder.output()
     assert message in recorder.output().strip().splitlines()[-1]
     assert not (tmp_path / 'new').exists()

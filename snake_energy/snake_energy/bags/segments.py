@@ -12,7 +12,7 @@ Without gait status, segments come from the joint motion: runs where the RMS
 joint speed, smoothed over a window, is above a threshold (moving) or below
 (still), each at least ``min_duration_s`` long; with no such split, the whole
 recording is one segment.  The gait period of a moving segment is then
-detected from its joint angles (``snake_gait.core.energy.detect_period``).
+detected from its joint angles (``snake_energy.core.energy.detect_period``).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from snake_gait.core import SerpenoidParams
+from snake_description.serpenoid_params import SerpenoidParams
 
 # Relative tolerance on parameter equality: the gait node prints 6 digits.
 PARAMETER_RTOL = 1e-5

@@ -1,10 +1,10 @@
-"""snake_gait.core.tracking: the live tracking error against the gait's trajectories."""
+"""snake_energy.core.tracking: the live tracking error against the gait's trajectories."""
 import math
 
 import numpy as np
 import pytest
 
-from snake_gait.core.tracking import TrackingWindow, tracking_percent
+from snake_energy.core.tracking import TrackingWindow, tracking_percent
 
 N = 8
 ALPHA, BETA, OMEGA = 0.7, 0.8, 3.0

@@ -6,9 +6,9 @@ import pytest
 from test_bag_report import GaitScript, write_bag
 
 from snake_description import load_description
-from snake_sim.bags.report import analyse, limit_warnings
-from snake_sim.bags.series import JointStates
-from snake_sim.report import main as report_main
+from snake_energy.bags.report import analyse, limit_warnings
+from snake_energy.bags.series import JointStates
+from snake_energy.report import main as report_main
 
 LIMITS = load_description().limits
 
@@ -42,7 +42,7 @@ def test_1000_flipped_bytes_give_one_line_or_a_recovered_report(tmp_path, capsys
 ], ids=['is_a_file', 'under_a_file'])
 def test_an_unwritable_output_is_one_line_exit_2_before_the_work(tmp_path, capsys, monkeypatch,
                                                                  make_output):
-    import snake_sim.report as cli
+    import snake_energy.report as cli
 
     def no_work(*args, **kwargs):
         raise AssertionError('analysed before checking the output')

@@ -1,10 +1,10 @@
-"""snake_gait.core.energy against closed-form signals (no ROS, no simulator)."""
+"""snake_energy.core.energy against closed-form signals (no ROS, no simulator)."""
 import math
 
 import numpy as np
 import pytest
 
-from snake_gait.core.energy import (
+from snake_energy.core.energy import (
     STANDARD_GRAVITY,
     EnergyFigures,
     RollingEnergyMonitor,

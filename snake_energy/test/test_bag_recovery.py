@@ -19,9 +19,9 @@ from sensor_msgs.msg import JointState
 
 from snake_description.description import load_description
 from snake_description.interface import JOINT_STATES_TOPIC
-from snake_sim.bags import BagError, BagReader, BagWriter
-from snake_sim.bags.recover import ORIGINAL_SUFFIX, needs_recovery, recover_bag, salvage
-from snake_sim.report import main as report_main
+from snake_energy.bags import BagError, BagReader, BagWriter
+from snake_energy.bags.recover import ORIGINAL_SUFFIX, needs_recovery, recover_bag, salvage
+from snake_energy.report import main as report_main
 
 PUBLISH_PERIOD_S = 0.005
 PUBLISHED_BEFORE_KILL = 500          # 2.5 s at 200 Hz
@@ -84,14 +84,14 @@ def test_sigkilled_recorder_loses_at_most_the_last_second(ros_node, start_record
     assert data['warnings'][0].startswith('unfinished bag (recorder killed?): recovered')
 
     # record --recover repairs it in place; it then opens as a complete bag.
-    repair = launch_node('snake_sim', 'record', '--recover', str(bag_path))
+    repair = launch_node('snake_energy', 'record', '--recover', str(bag_path))
     assert repair.wait_exit(60) == 0, repair.output()
     assert f'recovered {len(positions)} messages' in repair.output()
     assert (bag_path / 'metadata.yaml').is_file()
     assert any(p.name.endswith(ORIGINAL_SUFFIX) for p in bag_path.iterdir())
     repaired, recovery = _positions(bag_path)
     assert recovery is None and repaired == positions
-    again = launch_node('snake_sim', 'record', '--recover', str(bag_path))
+    again = launch_node('snake_energy', 'record', '--recover', str(bag_path))
     assert again.wait_exit(60) == 0 and 'nothing to recover' in again.output()
 
 

@@ -39,7 +39,7 @@ from typing import Iterable
 import numpy as np
 
 from snake_description import interface
-from snake_gait.core import SerpenoidParams
+from snake_description.serpenoid_params import SerpenoidParams
 
 from ..core.energy_ledger import window_means
 from .reader import BagError, BagReader
@@ -52,7 +52,7 @@ ENABLED_STATES = {'starting': True, 'running': True, 'stopping': False, 'stopped
 # the viscous tangential coefficient C_T (1/s) and the total mass (kg).
 C_T_KEY = 'c_t'
 TOTAL_MASS_KEY = 'total_mass'
-# Cumulative energy integrals of the sim node's status (snake_sim.core.energy_ledger):
+# Cumulative energy integrals of the sim node's status (snake_energy.core.energy_ledger):
 # integral of P_in (J), of the friction dissipation P_L (J) and of K_E (J*s).
 SIM_LEDGER_KEYS = ('input_energy_J', 'dissipated_energy_J', 'kinetic_energy_integral_Js')
 # Receive-latency differences between topics stay below this on one unloaded
@@ -135,7 +135,7 @@ class SimEnergyLedger:
         """(mean P_in W, mean P_L W, mean K_E J, covered s) over [start_ns, end_ns].
 
         From the integrals interpolated linearly at the window ends
-        (:func:`snake_sim.core.energy_ledger.window_means`), within the run
+        (:func:`snake_energy.core.energy_ledger.window_means`), within the run
         between two sim restarts that overlaps the window most; a window the
         samples do not cover is cut to the part they cover (``covered``).
         None if nothing of it is covered.

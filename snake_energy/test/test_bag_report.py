@@ -22,13 +22,13 @@ import numpy as np
 import pytest
 
 from snake_description import interface, load_description
+from snake_energy.bags import BagError, BagReader, BagWriter
+from snake_energy.bags.reader import TYPESTORE
+from snake_energy.bags.report import analyse, default_output_dir
+from snake_energy.bags.segments import segments_from_gait_status, segments_from_motion
+from snake_energy.bags.series import GaitStatus, SimEnergyLedger
+from snake_energy.report import main as report_main
 from snake_gait.core import SerpenoidParams
-from snake_sim.bags import BagError, BagReader, BagWriter
-from snake_sim.bags.reader import TYPESTORE
-from snake_sim.bags.report import analyse, default_output_dir
-from snake_sim.bags.segments import segments_from_gait_status, segments_from_motion
-from snake_sim.bags.series import GaitStatus, SimEnergyLedger
-from snake_sim.report import main as report_main
 
 N_JOINTS = 8
 NAMES = [f'joint_{i + 1}' for i in range(N_JOINTS)]
@@ -324,7 +324,7 @@ def test_report_keeps_one_header_clock_when_the_sim_sends_late(tmp_path):
 def test_report_cli_prints_one_json_object(two_gait_bags, tmp_path):
     """The installed-style entry (python -m) as the demo runs it: stdout is one JSON object."""
     out = tmp_path / 'cli'
-    done = subprocess.run([sys.executable, '-m', 'snake_sim.report', str(two_gait_bags['mcap']),
+    done = subprocess.run([sys.executable, '-m', 'snake_energy.report', str(two_gait_bags['mcap']),
                            '--output', str(out), '--json'], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0, done.stderr

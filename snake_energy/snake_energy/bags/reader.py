@@ -7,7 +7,7 @@ unknown storage, corrupt database, bad CDR) raised as :class:`BagError` with a
 one-line message.  Bags without embedded type definitions (Humble's sqlite3)
 decode with the ROS 2 Jazzy message definitions.  A bag whose recorder was
 killed (no metadata.yaml, or an MCAP file without its footer) is salvaged
-into a temporary directory first (:mod:`snake_sim.bags.recover`); what was
+into a temporary directory first (:mod:`snake_energy.bags.recover`); what was
 recovered is :attr:`BagReader.recovery`.
 """
 from __future__ import annotations
@@ -78,7 +78,7 @@ class BagReader:
     def __init__(self, path: str | Path, *, recover: bool = True):
         self.path = Path(path)
         self.recover = recover
-        self.recovery = None          # snake_sim.bags.recover.Recovery of a salvaged bag
+        self.recovery = None          # snake_energy.bags.recover.Recovery of a salvaged bag
         self._reader: AnyReader | None = None
         self._salvaged: Path | None = None     # temporary directory of a salvaged bag
 

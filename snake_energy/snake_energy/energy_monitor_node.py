@@ -1,0 +1,226 @@
+"""``ros2 run snake_energy energy_monitor``: live mechanical energy figures of the snake.
+
+(``ros2 run snake_gait energy_monitor`` is the same program: it moved here.)
+
+Subscribes ``/joint_states`` (sensor_msgs/JointState: effort = joint torque)
+and the gait's ``/joint_trajectory_controller/joint_trajectory`` (the reference
+for the tracking error, :mod:`snake_energy.core.tracking`) and, when something
+publishes it, ``/odom`` (nav_msgs/Odometry, REP-105: the pose of
+``base_link``, from which and the joint angles the COM and body heading follow); the
+same code runs against the simulator and the hardware bridge. The figures are
+:class:`snake_energy.core.energy.RollingEnergyMonitor`'s over the last
+``window_s`` seconds of message stamps, averaged over whole gait periods
+(period from ``period_s``, else detected from the joint angles).
+
+Publishes, at ``publish_rate_hz`` (wall):
+  ``~/<figure>`` std_msgs/Float64, one topic per figure in :data:`FIGURE_TOPICS`
+      (power_in W, power_in_peak W, work_positive J, work_negative J, speed m/s,
+      heading_rate rad/s, cost_of_transport, tow_efficiency, period_s s, arc_speed
+      m/s, turning_radius m; definitions in snake_energy.core.figures), plus
+      ``~/energy_total`` J, the input work since the monitor started;
+  ``~/power_per_joint`` std_msgs/Float64MultiArray, W, tail to head;
+  ``/diagnostics`` one status 'snake_gait: energy_monitor' with every figure;
+and on every joint state ``~/power_instant`` std_msgs/Float64, W, sum tau_i dphi_i.
+NaN means "not available" (no odometry, no period yet, no c_t).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from snake_description import conversions, interface
+from snake_description.description import load_description
+from snake_description.node_runner import run_node
+
+from .core.energy import EnergyFigures, RollingEnergyMonitor
+from .core.tracking import TrackingWindow, tracking_percent
+
+DIAGNOSTIC_NAME = 'snake_gait: energy_monitor'
+FEEDBACK_DEPTH = 200
+# EnergyFigures fields published as one Float64 topic each (~/<name>); the
+# other names of interface.ENERGY_FIGURE_NAMES have publishers of their own.
+_OWN_PUBLISHERS = ('energy_total', 'power_instant', 'power_per_joint')
+FIGURE_TOPICS = tuple(name for name in interface.ENERGY_FIGURE_NAMES
+                      if name not in _OWN_PUBLISHERS)
+
+_PARAMETERS = {
+    'window_s': (10.0, 's, history the figures average over (a few gait periods)'),
+    'period_s': (0.0, 's, gait period; 0 = detect it from the joint angles'),
+    'publish_rate_hz': (1.0, 'Hz (wall), figure publication rate'),
+    'surface': ('', "surface for C_T (tow efficiency), '' = the description's default"),
+    'c_t': (0.0, '1/s, tangential friction coefficient overriding the surface, 0 = keep'),
+    'total_mass': (0.0, 'kg, robot mass, 0 = from the description'),
+}
+
+
+class EnergyMonitorNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__('energy_monitor', **kwargs)
+        for name, (default, text) in _PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, read_only=name != 'period_s',
+                dynamic_typing=isinstance(default, float)))
+        values = {name: self.get_parameter(name).value for name in _PARAMETERS}
+        for name, (default, _) in _PARAMETERS.items():   # 10 stands for 10.0; check the rest
+            if isinstance(default, float):
+                values[name] = _number(name, values[name])
+        robot = load_description()
+        self._joint_names = list(robot.joint_names)
+        c_t = values['c_t'] or robot.surface(values['surface'] or None).c_t
+        self.monitor = RollingEnergyMonitor(
+            values['window_s'], period_s=values['period_s'] or None,
+            total_mass=values['total_mass'] or robot.total_mass, c_t=c_t,
+            link_length=robot.link.length, gravity=robot.gravity)
+        _positive('publish_rate_hz', values['publish_rate_hz'])
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._epoch_ns: int | None = None   # first stamp: times are kept relative to it
+        self._skipped = 0                   # joint states without our joints
+
+        self._figure_pubs = {name: self.create_publisher(Float64, f'~/{name}', 10)
+                             for name in FIGURE_TOPICS}
+        self._energy_pub = self.create_publisher(Float64, '~/energy_total', 10)
+        self._instant_pub = self.create_publisher(Float64, '~/power_instant', 10)
+        self._per_joint_pub = self.create_publisher(Float64MultiArray, '~/power_per_joint', 10)
+        self._diagnostics_pub = self.create_publisher(
+            DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
+        # Best effort takes reliable and best-effort publishers alike; deep, so
+        # a second of 100 Hz feedback survives a busy moment of this process.
+        feedback = QoSProfile(depth=FEEDBACK_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_joint_state,
+                                 feedback)
+        self.create_subscription(Odometry, interface.ODOM_TOPIC, self._on_odom, feedback)
+        # The gait's reference, for the tracking error: reliable as the gait publishes it
+        # (a lost message would leave a gap in the reference).
+        self.tracking = TrackingWindow(self.monitor.window_s)
+        self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC,
+                                 self._on_trajectory, QoSProfile(
+                                     depth=FEEDBACK_DEPTH,
+                                     reliability=ReliabilityPolicy.RELIABLE))
+        self.create_timer(1.0 / values['publish_rate_hz'], self._publish_figures)
+        self.get_logger().info(
+            f'energy_monitor: window {self.monitor.window_s:g} s, period '
+            f'{"detected" if self.monitor.period_s is None else f"{self.monitor.period_s:g} s"}, '
+            f'mass {self.monitor.total_mass:g} kg, C_T {c_t:g} 1/s')
+
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        for p in parameters:
+            if p.name == 'period_s' and not (isinstance(p.value, (int, float))
+                                             and math.isfinite(p.value) and p.value >= 0):
+                return SetParametersResult(successful=False,
+                                           reason=f'period_s must be >= 0, got {p.value}')
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        for p in parameters:
+            if p.name == 'period_s':
+                self.monitor.period_s = float(p.value) or None
+
+    def _seconds(self, stamp) -> float:
+        """s since the first stamp seen (node clock for zero stamps)."""
+        ns = Time.from_msg(stamp).nanoseconds or self.get_clock().now().nanoseconds
+        if self._epoch_ns is None or ns < self._epoch_ns:
+            self._epoch_ns = ns
+        return (ns - self._epoch_ns) * 1e-9
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        sample = conversions.joint_state_arrays(msg, self._joint_names)
+        if sample is None:
+            self._skipped += 1
+            self.get_logger().warn(f'joint state without all of {self._joint_names} or '
+                                   'without efforts: ignored', throttle_duration_sec=5.0)
+            return
+        t = self._seconds(msg.header.stamp)
+        self.monitor.push_joint_state(t, *sample)
+        self.tracking.push_joint_state(t, sample[0])
+        self._instant_pub.publish(Float64(data=self.monitor.latest_power))
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        """Keep the reference on the joint states' time axis (s since their first stamp)."""
+        if self._epoch_ns is None:
+            return                       # no joint state yet: nothing to compare with
+        order = [list(msg.joint_names).index(name) for name in self._joint_names
+                 if name in msg.joint_names]
+        if len(order) != len(self._joint_names) or not msg.points:
+            return
+        times, positions, _ = conversions.trajectory_to_arrays(msg)
+        ns = Time.from_msg(msg.header.stamp).nanoseconds or self.get_clock().now().nanoseconds
+        self.tracking.push_reference((ns - self._epoch_ns) * 1e-9, times, positions[:, order])
+
+    def _on_odom(self, msg: Odometry) -> None:
+        x, y, heading = conversions.odometry_planar_pose(msg)
+        self.monitor.push_odom(self._seconds(msg.header.stamp), x, y, heading)
+
+    def _publish_figures(self) -> None:
+        figures = self._with_tracking(self.monitor.figures())
+        for name, publisher in self._figure_pubs.items():
+            publisher.publish(Float64(data=float(getattr(figures, name))))
+        self._energy_pub.publish(Float64(data=self.monitor.work_total))
+        self._per_joint_pub.publish(Float64MultiArray(data=list(figures.power_per_joint)))
+        self._diagnostics_pub.publish(conversions.status_to_diagnostics(
+            DIAGNOSTIC_NAME, 'energy', _level(figures), _summary(figures),
+            _diagnostic_values(figures, self.monitor), self.get_clock().now().to_msg()))
+
+
+    def _with_tracking(self, figures: EnergyFigures) -> EnergyFigures:
+        """The figures with the tracking error over their window (NaN without a reference)."""
+        if not figures.duration_s > 0:
+            return figures
+        rms, amplitude = self.tracking.error(figures.window_start_s, figures.window_end_s)
+        return dataclasses.replace(figures, tracking_error_rms=rms,
+                                   tracking_error_percent=tracking_percent(rms, amplitude))
+
+
+def _diagnostic_values(figures: EnergyFigures, monitor: RollingEnergyMonitor) -> dict:
+    values = figures.as_dict()
+    per_joint = values.pop('power_per_joint')
+    values.update({f'power_joint_{k + 1}': p for k, p in enumerate(per_joint)})
+    values.update(energy_total=monitor.work_total, samples=monitor.samples_total,
+                  restarts=monitor.restarts)
+    return values
+
+
+def _level(figures: EnergyFigures) -> bytes:
+    return DiagnosticStatus.OK if figures.periods_averaged > 0 else DiagnosticStatus.WARN
+
+
+def _summary(figures: EnergyFigures) -> str:
+    if figures.duration_s <= 0:
+        return 'waiting for joint states'
+    text = f'P_in {figures.power_in:.3f} W over {figures.duration_s:.1f} s'
+    if figures.periods_averaged == 0:
+        text += ' (no whole gait period yet)'
+    if math.isfinite(figures.speed):
+        text += f', speed {figures.speed:.3f} m/s'
+    return text
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f'{name} must be a finite number, got {value!r}')
+    return float(value)
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f'{name} must be > 0, got {value}')
+
+
+def main(args=None):
+    return run_node(EnergyMonitorNode, program='energy_monitor', args=args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
