@@ -19,6 +19,7 @@ setup(
     license='Apache-2.0',
     entry_points={'console_scripts': [
         'gait_node = snake_gait.gait_node:main',
-        'energy_monitor = snake_gait.energy_monitor_node:main',
+        'energy_monitor = snake_energy.energy_monitor_node:main',
+        'gait_tuner = snake_gait.tuner_node:main',
     ]},
 )

@@ -4,8 +4,10 @@ Publishes ``trajectory_msgs/JointTrajectory`` on
 ``/joint_trajectory_controller/joint_trajectory`` at ``rate_hz``, each message
 holding ``horizon_points`` points over ``horizon_s`` seconds from its stamp.
 Parameters are checked by :class:`snake_gait.core.settings.GaitSettings`;
-the gait itself is :class:`snake_gait.core.GaitGenerator`. This node only
-translates parameters, services and messages.
+which gait to head for (parameters, /cmd_vel, efficient mode, staleness) is
+:class:`snake_gait.core.commander.GaitCommander`; the gait itself is
+:class:`snake_gait.core.GaitGenerator`. This node only translates parameters,
+services, messages and log lines.
 
 Services: ``~/enable`` (std_srvs/SetBool) starts or stops with ramps.
 Subscribes ``/cmd_vel`` (geometry_msgs/Twist): linear.x m/s and angular.z
@@ -19,7 +21,6 @@ speed on ``surface`` (its C_T/C_N): /cmd_vel linear.x while fresh, else the
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 
@@ -36,8 +37,8 @@ from snake_description.description import load_description
 from snake_description.node_runner import run_node
 
 from . import conversions
-from .core import PAPER_EFFICIENT_GAIT, GaitGenerator, LinearSteering, SerpenoidParams
-from .core.gait_map import GaitMap, GaitMapError
+from .core import PAPER_EFFICIENT_GAIT, GaitGenerator, SerpenoidParams
+from .core.commander import Decision, GaitCommander
 from .core.settings import GaitSettings
 
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -82,11 +83,6 @@ _DESCRIPTIONS = {
 }
 
 
-# s, at most one '/cmd_vel ignored' warning per call site this often: a publisher of
-# non-finite commands repeats at its rate.
-CMD_VEL_WARN_PERIOD_S = 1.0
-
-
 class GaitNode(Node):
 
     def __init__(self, **kwargs):
@@ -101,8 +97,7 @@ class GaitNode(Node):
                                 position_limit=self._desc.limits.position,
                                 max_omega=self._desc.gait.max_omega)
         self.settings = GaitSettings.from_mapping(self._parameter_values(), **self._check_args)
-        self._gait_map = None
-        self._check_efficient(self.settings)
+        self.commander = GaitCommander(self._desc, self.settings)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -110,14 +105,7 @@ class GaitNode(Node):
             self._desc.n_joints, self.settings.serpenoid(self._desc.n_links),
             position_limit=self._desc.limits.position,
             amplitude_rate=self.settings.amplitude_rate, omega_rate=self.settings.omega_rate,
-            ramp_time=self.settings.ramp_time_s)
-        self.steering = LinearSteering(
-            speed_per_omega=self._desc.gait.speed_per_omega,
-            yaw_rate_per_gamma=self._desc.gait.yaw_rate_per_gamma,
-            max_omega=self._desc.gait.max_omega,
-            max_gamma=self._desc.limits.position / 2.0)
-        self._cmd_vel_stamp = None      # node-clock time of the last /cmd_vel, s
-        self._cmd_vel_saturated = False
+            ramp_time=self.settings.ramp_time_s, velocity_limit=self._desc.limits.velocity)
         self._clamped_messages = 0
         self._published = 0
 
@@ -134,8 +122,7 @@ class GaitNode(Node):
         self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_tick)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.generator.enable(self.settings.autostart)
-        if self.settings.gait_mode == 'efficient':
-            self._set_efficient_target(self.settings.target_speed, 0.0)
+        self._follow(self.commander.start(self._now_s()))
         self.get_logger().info(
             f'gait_node: {len(self._joint_names)} joints, alpha={self.settings.alpha:.3f} rad '
             f'beta={self.settings.beta:.3f} rad gamma={self.settings.gamma:.3f} rad '
@@ -157,7 +144,7 @@ class GaitNode(Node):
         try:
             candidate = GaitSettings.from_mapping(self._parameter_values(
                 [p for p in parameters if p.name in _DESCRIPTIONS]), **self._check_args)
-            self._check_efficient(candidate)
+            self.commander.check(candidate)
         except (ValueError, TypeError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
@@ -166,14 +153,7 @@ class GaitNode(Node):
         previous = self.settings
         self.settings = GaitSettings.from_mapping(self._parameter_values(), **self._check_args)
         names = {p.name for p in parameters}
-        if names & {'alpha', 'beta', 'gamma', 'omega', 'a', 'b', 'c', 'shape_mode'}:
-            # An explicit gait parameter takes control back from /cmd_vel.
-            self._cmd_vel_stamp = None
-            self.generator.set_target(self.settings.serpenoid(self._desc.n_links))
-        if self.settings.gait_mode == 'efficient' and (
-                names & {'gait_mode', 'target_speed', 'surface'} or previous.gait_mode != 'efficient'):
-            self._cmd_vel_stamp = None
-            self._set_efficient_target(self.settings.target_speed, 0.0)
+        self._follow(self.commander.apply_settings(self.settings, names, self._now_s()))
         self.generator.amplitude_rate = self.settings.amplitude_rate
         self.generator.omega_rate = self.settings.omega_rate
         self.generator.ramp_time = self.settings.ramp_time_s
@@ -190,59 +170,15 @@ class GaitNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    # -- efficient mode ---------------------------------------------------
-    def _check_efficient(self, settings: GaitSettings) -> None:
-        """Raise ValueError unless the surface exists and (in efficient mode) the map loads."""
-        self._desc.surface(settings.surface or None)
-        if settings.gait_mode == 'efficient' and self._gait_map is None:
-            try:
-                self._gait_map = GaitMap.load()
-            except GaitMapError as error:
-                raise ValueError(str(error)) from None
-
-    def _set_efficient_target(self, speed: float, yaw_rate: float) -> bool:
-        """Target gait from the map for speed (m/s) and yaw rate (rad/s); True if saturated."""
-        ratio = self._desc.surface(self.settings.surface or None).ratio
-        limit = self._desc.limits.position
-        found = self._gait_map.lookup(ratio, speed, position_limit=limit,
-                                      max_omega=self._desc.gait.max_omega)
-        omega, gamma = found.gait.omega, 0.0
-        if omega and yaw_rate:
-            gamma = yaw_rate / (self._desc.gait.yaw_rate_per_gamma * omega)
-            gamma = max(-limit / 2.0, min(limit / 2.0, gamma))
-            found = self._gait_map.lookup(ratio, speed, position_limit=limit, gamma=gamma,
-                                          max_omega=self._desc.gait.max_omega)
-        self.generator.set_target(dataclasses.replace(found.gait, gamma=gamma))
-        if found.ratio_clamped:
-            self.get_logger().warn(f'C_T/C_N = {ratio:g} is outside the gait map, clamped',
-                                   throttle_duration_sec=10.0)
-        return found.saturated
-
     def _on_cmd_vel(self, msg: Twist) -> None:
-        speed, yaw_rate = conversions.twist_to_command(msg)
-        if self.settings.gait_mode == 'efficient':
-            try:
-                saturated = self._set_efficient_target(speed, yaw_rate)
-            except ValueError as error:
-                self.get_logger().warning(f'/cmd_vel ignored: {error}',
-                                          throttle_duration_sec=CMD_VEL_WARN_PERIOD_S)
-                return
-            self._cmd_vel_saturated = saturated
-            self._cmd_vel_stamp = self._now_s()
-            return
-        try:
-            omega, gamma, saturated = self.steering.command(speed, yaw_rate)
-        except ValueError as error:
-            self.get_logger().warning(f'/cmd_vel ignored: {error}',
-                                      throttle_duration_sec=CMD_VEL_WARN_PERIOD_S)
-            return
-        if saturated and not self._cmd_vel_saturated:
-            self.get_logger().warn(f'/cmd_vel ({speed:g} m/s, {yaw_rate:g} rad/s) saturated: '
-                                   f'omega={omega:.3f} rad/s gamma={gamma:.3f} rad')
-        self._cmd_vel_saturated = saturated
-        self._cmd_vel_stamp = self._now_s()
-        self.generator.set_target(dataclasses.replace(self.generator.target, omega=omega,
-                                                      gamma=gamma))
+        self._follow(self.commander.velocity_command(*conversions.twist_to_command(msg),
+                                                     self._now_s()))
+
+    def _follow(self, decision: Decision) -> None:
+        for text in decision.warnings:    # rate-limited by the commander
+            self.get_logger().warning(text)
+        if decision.target is not None:
+            self.generator.set_target(decision.target)
 
     # -- outputs ----------------------------------------------------------
     def _now_s(self) -> float:
@@ -256,16 +192,7 @@ class GaitNode(Node):
         now = now_time.nanoseconds * 1e-9
         self.generator.step(max(0.0, now - self._last_tick))
         self._last_tick = now
-        if (self._cmd_vel_stamp is not None
-                and now - self._cmd_vel_stamp > self.settings.cmd_vel_timeout_s):
-            self._cmd_vel_stamp = None
-            if self.settings.gait_mode == 'efficient':
-                self.get_logger().warn('/cmd_vel stale: back to target_speed '
-                                       f'{self.settings.target_speed:g} m/s')
-                self._set_efficient_target(self.settings.target_speed, 0.0)
-            else:
-                self.get_logger().warn('/cmd_vel stale: stopping the wave (omega -> 0)')
-                self.generator.set_target(dataclasses.replace(self.generator.target, omega=0.0))
+        self._follow(self.commander.tick(now))
         times = [self.settings.horizon_s * k / (self.settings.horizon_points - 1)
                  for k in range(self.settings.horizon_points)]
         sample = self.generator.sample(times)
@@ -285,8 +212,8 @@ class GaitNode(Node):
                 'state': self.generator.state.value, 'envelope': self.generator.envelope,
                 'alpha': current.alpha, 'beta': current.beta, 'gamma': current.gamma,
                 'omega': current.omega, 'phase': self.generator.phase,
-                'cmd_vel_active': self._cmd_vel_stamp is not None,
-                'cmd_vel_saturated': self._cmd_vel_saturated,
+                'cmd_vel_active': self.commander.cmd_vel_active,
+                'cmd_vel_saturated': self.commander.cmd_vel_saturated,
                 'clamped_messages': self._clamped_messages,
                 'gait_mode': self.settings.gait_mode,
                 'published_messages': self._published,

@@ -1,12 +1,13 @@
 """/cmd_vel warnings are throttled (issue 12, item 7): a publisher of non-finite
-commands repeats at its rate, the log must not."""
+commands repeats at its rate, the log must not. The gait node's commander
+(snake_gait.core.commander) rate-limits them; here, the node logs what it gets."""
 import math
 
 import pytest
 import rclpy
 from geometry_msgs.msg import Twist
 
-from snake_gait.gait_node import CMD_VEL_WARN_PERIOD_S, GaitNode
+from snake_gait.gait_node import GaitNode
 
 
 class RecordingLogger:
@@ -46,6 +47,8 @@ def test_non_finite_cmd_vel_warnings_are_throttled(node, monkeypatch, mode, line
     msg.linear.x, msg.angular.z = linear, angular
     for _ in range(50):
         node._on_cmd_vel(msg)
-    ignored = [kw for text, kw in logger.warnings if text.startswith('/cmd_vel ignored')]
-    assert len(ignored) == 50          # each is a call; rclpy drops the repeats
-    assert all(kw.get('throttle_duration_sec') == CMD_VEL_WARN_PERIOD_S for kw in ignored)
+    ignored = [text for text, _ in logger.warnings if text.startswith('/cmd_vel ignored')]
+    # 50 within far less than CMD_VEL_IGNORED_REPEAT_S (1 s) of node time: one line.
+    assert len(ignored) == 1, logger.warnings
+    assert 'non-finite' in ignored[0] or 'must be finite' in ignored[0]
+    assert not node.commander.cmd_vel_active      # an ignored command takes no control

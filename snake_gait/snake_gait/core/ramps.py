@@ -28,6 +28,14 @@ published (q, dq, ddq) are its exact derivatives:
   (to rounding), whatever the step sizes.
 - Only where a joint is cut to the joint limit does the contract break: the
   clamped reference holds (dq = ddq = 0) and has a kink where clamping starts.
+- With a ``velocity_limit``, a slew of the shape is slowed (below
+  ``amplitude_rate``) so that its own terms keep every joint's velocity reference
+  inside the limit: |dq_i| <= 2 A (W + (n-1) |beta'|) + 2 |alpha'| + |gamma'|,
+  A and W the largest alpha and |omega| on the way. A beta slew adds
+  2 alpha (i-1) beta' to joint i: at 0.5 rad/s with alpha 0.7 that is 4.9 rad/s
+  at the head of a nine-link snake, and the gait tuner's beta changes published
+  7.5 rad/s against a 6 rad/s servo before this. (Not the start/stop envelope:
+  its term is at most 2 (2 alpha + |gamma|) / ramp_time.)
 """
 from __future__ import annotations
 
@@ -43,6 +51,9 @@ from .serpenoid import SerpenoidParams, serpenoid_at_phase
 # beta, gamma or omega: a slew lasts 2*SLEW_SMOOTHING_S longer than |D|/rate and
 # its second derivative stays within 2*rate/SLEW_SMOOTHING_S.
 SLEW_SMOOTHING_S = 0.2
+# Slowest shape slew, as a fraction of amplitude_rate, when the gait's endpoints leave
+# no velocity headroom at all (the slew then adds as little as it can).
+MIN_RATE_FRACTION = 0.05
 # s, a slew counts as finished this close to its end (against rounding of the
 # summed step sizes); the remaining difference is ~rate*(1e-9 s)^3/w^2.
 _SETTLE_EPS_S = 1e-9
@@ -176,18 +187,24 @@ class GaitGenerator:
     omega_rate: rad/s^2, slew limit for omega.
     ramp_time: s, duration of the start and stop envelopes.
     The three may be changed at run time; a slew under way is re-planned at once.
+    velocity_limit: rad/s, shape slews are slowed to keep the velocity references
+    inside it (module docstring); inf: ``amplitude_rate`` always.
     """
 
     def __init__(self, n_joints: int, params: SerpenoidParams, *, position_limit: float,
-                 amplitude_rate: float, omega_rate: float, ramp_time: float):
+                 amplitude_rate: float, omega_rate: float, ramp_time: float,
+                 velocity_limit: float = math.inf):
         if n_joints < 1:
             raise ValueError(f'n_joints must be >= 1, got {n_joints}')
         for name, value in (('position_limit', position_limit),
                             ('amplitude_rate', amplitude_rate), ('omega_rate', omega_rate),
                             ('ramp_time', ramp_time)):
             _check_positive(name, value)
+        if not velocity_limit > 0:
+            raise ValueError(f'velocity_limit must be > 0, got {velocity_limit}')
         self.n_joints = n_joints
         self.position_limit = position_limit
+        self.velocity_limit = velocity_limit
         self._amplitude_rate = amplitude_rate
         self._omega_rate = omega_rate
         self._ramp_time = ramp_time
@@ -211,9 +228,7 @@ class GaitGenerator:
         _check_positive('amplitude_rate', value)
         if value != self._amplitude_rate:
             self._amplitude_rate = value
-            for slew in self._shape.values():
-                slew.rate = value
-                slew.retarget(self._t, slew.target)
+            self._plan_shape(self._target)
 
     @property
     def omega_rate(self) -> float:
@@ -277,10 +292,31 @@ class GaitGenerator:
     def set_target(self, params: SerpenoidParams) -> None:
         """New gait parameters; reached gradually (slews planned from now)."""
         self._target = params
-        for name, slew in (*self._shape.items(), ('omega', self._omega)):
-            value = getattr(params, name)
-            if value != slew.target:
-                slew.retarget(self._t, value)
+        if params.omega != self._omega.target:
+            self._omega.retarget(self._t, params.omega)
+        self._plan_shape(params)
+
+    def _plan_shape(self, params: SerpenoidParams) -> None:
+        """(Re-)plan the alpha, beta, gamma slews to ``params`` from now at rates that
+        keep the slew terms of dq inside ``velocity_limit`` (module docstring)."""
+        t = self._t
+        moving = {name: not (slew.settled(t) and getattr(params, name) == slew.target)
+                  for name, slew in self._shape.items()}
+        rate = self._amplitude_rate
+        if any(moving.values()) and math.isfinite(self.velocity_limit):
+            alpha = self._shape['alpha']
+            top_alpha = max(float(alpha.evaluate(t)[0]), alpha.target, params.alpha)
+            top_omega = max(abs(float(self._omega.evaluate(t)[0])), abs(self._omega.target),
+                            abs(params.omega))
+            headroom = self.velocity_limit - 2.0 * top_alpha * top_omega
+            per_rate = (2.0 * top_alpha * (self.n_joints - 1) * moving['beta']
+                        + 2.0 * moving['alpha'] + 1.0 * moving['gamma'])
+            fraction = headroom / (per_rate * rate) if per_rate > 0 else 1.0
+            rate *= min(1.0, max(MIN_RATE_FRACTION, fraction))
+        for name, slew in self._shape.items():
+            if moving[name] and (slew.rate != rate or getattr(params, name) != slew.target):
+                slew.rate = rate
+                slew.retarget(t, getattr(params, name))
 
     def enable(self, on: bool) -> None:
         """Start (ramp up from straight) or stop (ramp down to straight)."""

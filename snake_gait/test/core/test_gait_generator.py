@@ -138,3 +138,30 @@ def test_settings_abc_mode_uses_eq2():
     expected = SerpenoidParams.from_abc(1.0, 7.2, 0.0, 9, 3.0)
     assert dataclasses.astuple(settings_.serpenoid(9)) == pytest.approx(
         dataclasses.astuple(expected))
+
+
+@pytest.mark.parametrize('change', [dict(beta=1.3), dict(beta=0.3, alpha=0.6),
+                                    dict(alpha=0.5, beta=1.2, gamma=0.1, omega=3.5)])
+def test_shape_slews_keep_the_velocity_references_inside_the_velocity_limit(change):
+    """A beta slew adds 2 alpha (i-1) beta' to joint i's velocity: at the full
+    amplitude_rate the head joint would exceed the servo's 6 rad/s; the generator
+    slows the slew instead (and the derivatives stay exact: the sampled dq is the
+    numerical derivative of the sampled q)."""
+    start = SerpenoidParams(alpha=0.7, beta=0.8, gamma=0.0, omega=3.0)    # 2 alpha omega 4.2
+
+    def peak_velocity(velocity_limit):
+        gen = GaitGenerator(8, start, position_limit=LIMIT, amplitude_rate=0.5,
+                            omega_rate=2.0, ramp_time=1.0, velocity_limit=velocity_limit)
+        gen.enable(True)
+        run(gen, 1.5)
+        gen.set_target(dataclasses.replace(start, **change))
+        times = np.arange(0.0, 8.0, 1e-3)
+        sample = gen.sample(times)
+        np.testing.assert_allclose(np.gradient(sample.q, times, axis=0)[1:-1],
+                                   sample.dq[1:-1], atol=2e-3)
+        run(gen, 8.0)                                    # slower, but it arrives
+        assert gen.current == dataclasses.replace(start, **change)
+        return float(np.abs(sample.dq).max())
+
+    assert peak_velocity(math.inf) > 6.0 or change == dict(beta=0.3, alpha=0.6)
+    assert peak_velocity(6.0) <= 6.0 + 1e-9

@@ -1,0 +1,105 @@
+"""``gait_tuner`` on the simulated stack, every node its own process.
+
+sim_node (servo mode, paper_efficient, asked for 4x real time on its /clock),
+gait_node (manual, the paper's gait at the omega for 0.05 m/s), energy_monitor and
+gait_tuner. The tuner must lower the power needed at 0.05 m/s within a few trials
+(the full convergence, 40 trials, is measured by snake_sim's
+test_gait_tuner_on_the_sim.py on the same model and by this test with
+TUNER_TRIALS=40), keep every published trajectory inside the joint limits, and stop
+on an ERROR status (an e-stop) mid-run, leaving the gait node at the best gait.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import GetParameters
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from snake_description import interface
+from snake_description.description import load_description
+from snake_gait.tuner_node import DIAGNOSTIC_NAME, TRIAL_LAYOUT
+
+ROBOT = load_description()
+TRIALS = int(os.environ.get('TUNER_TRIALS', '6'))
+START = {'alpha': 0.7, 'beta': 0.8, 'gamma': 0.0, 'omega': 1.856}   # 0.05 m/s, 0.32 W
+SIM_TIME = {'use_sim_time': True}
+
+
+def tuner_status(statuses):
+    return statuses.get(DIAGNOSTIC_NAME, {})
+
+
+@pytest.mark.slow
+def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_node, ros_node):
+    launch_node('snake_sim', 'sim_node', params={'real_time_factor': 4.0, 'publish_clock': True,
+                                                  'surface': 'paper_efficient'})
+    launch_node('snake_gait', 'gait_node', params={**SIM_TIME, **START, 'horizon_s': 0.5,
+                                                    'horizon_points': 26})
+    launch_node('snake_energy', 'energy_monitor', params={**SIM_TIME, 'window_s': 8.0,
+                                                          'publish_rate_hz': 4.0})
+    tuner = launch_node('snake_gait', 'gait_tuner', params={
+        **SIM_TIME, 'target_speed': 0.05, 'trials': TRIALS})
+    trajectories = ros_node.collect(JointTrajectory, interface.TRAJECTORY_TOPIC, 50)
+    histories = ros_node.collect(Float64MultiArray, '/gait_tuner/history', 10)
+    statuses = {}
+    ros_node.create_subscription(
+        DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
+        lambda msg: statuses.update({s.name: {kv.key: kv.value for kv in s.values}
+                                     for s in msg.status}), 50)
+    tuner.wait_for_output(r'waiting for ~/enable', timeout=60)
+
+    answers = []
+
+    def enable():
+        answers.append(ros_node.call(SetBool, '/gait_tuner/enable', SetBool.Request(data=True)))
+        return answers[-1].success
+    # The tuner starts once it has seen the gait node (status and parameter service).
+    assert ros_node.spin_until(enable, 60), (answers[-1].message, tuner.output())
+    assert ros_node.spin_until(lambda: tuner_status(statuses).get('state') == 'done',
+                               300 + 60 * TRIALS), (tuner_status(statuses), tuner.output())
+    rows = np.array(histories[-1].data).reshape(-1, len(TRIAL_LAYOUT))
+    assert len(rows) == TRIALS
+    column = {name: rows[:, k] for k, name in enumerate(TRIAL_LAYOUT)}
+    best = float(tuner_status(statuses)['best_cost'])
+    print(f'tuner on the sim stack, {TRIALS} trials: cost per trial '
+          f'{np.round(column["cost"], 4).tolist()} W, best {best:.5f} W')
+    assert best == pytest.approx(column['cost'].min())
+    # The paper's gait needs 0.32 W at 0.05 m/s; six trials already halve that.
+    assert best < 0.5 * column['cost'][0], column['cost']
+    assert np.all(np.abs(column['speed'] - 0.05) < 0.05), column['speed']
+
+    # Every point the gait published stayed inside the joint limits.
+    positions = np.array([p.positions for m in trajectories for p in m.points])
+    velocities = np.array([p.velocities for m in trajectories for p in m.points])
+    assert len(positions) > 100
+    assert np.abs(positions).max() <= ROBOT.limits.position + 1e-9
+    assert np.abs(velocities).max() <= ROBOT.limits.velocity + 1e-9
+
+    # A second run from the tuned gait, stopped by an e-stop after its first trial.
+    assert ros_node.call(Trigger, '/gait_tuner/reset', Trigger.Request()).success
+    assert ros_node.spin_until(lambda: histories[-1].layout.dim[0].size == 0, 30)
+    assert ros_node.spin_until(enable, 30)
+    assert ros_node.spin_until(lambda: histories[-1].layout.dim[0].size == 1, 300), \
+        tuner.output()
+    estop = DiagnosticArray()
+    estop.status = [DiagnosticStatus(level=DiagnosticStatus.ERROR, name='bridge_node: bridge',
+                                     message='e-stop: operator')]
+    publisher = ros_node.create_publisher(DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
+
+    def stopped():
+        # Repeated as the bridge repeats its status: the first may precede the match.
+        publisher.publish(estop)
+        return 'stopped: bridge_node: bridge: e-stop: operator' in tuner.output()
+    assert ros_node.spin_until(stopped, 30), tuner.output()
+    assert ros_node.spin_until(lambda: tuner_status(statuses).get('state') == 'stopped'
+                               and 'best_alpha' in tuner_status(statuses), 30), statuses
+    best_gait = [float(tuner_status(statuses)[f'best_{k}']) for k in
+                 ('alpha', 'beta', 'gamma', 'omega')]
+    answer = ros_node.call(GetParameters, '/gait_node/get_parameters', GetParameters.Request(
+        names=['alpha', 'beta', 'gamma', 'omega']))
+    assert [v.double_value for v in answer.values] == pytest.approx(best_gait, abs=1e-9)
