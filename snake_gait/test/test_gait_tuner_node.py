@@ -27,6 +27,7 @@ from snake_gait.tuner_node import DIAGNOSTIC_NAME, TRIAL_LAYOUT
 ROBOT = load_description()
 TRIALS = int(os.environ.get('TUNER_TRIALS', '6'))
 START = {'alpha': 0.7, 'beta': 0.8, 'gamma': 0.0, 'omega': 1.856}   # 0.05 m/s, 0.32 W
+OPTIMUM_POWER = 0.025551        # W, study optimize --speed 0.05 (servo mode, this model)
 SIM_TIME = {'use_sim_time': True}
 
 
@@ -40,7 +41,7 @@ def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_no
                                                   'surface': 'paper_efficient'})
     launch_node('snake_gait', 'gait_node', params={**SIM_TIME, **START, 'horizon_s': 0.5,
                                                     'horizon_points': 26})
-    launch_node('snake_energy', 'energy_monitor', params={**SIM_TIME, 'window_s': 8.0,
+    launch_node('snake_energy', 'energy_monitor', params={**SIM_TIME, 'window_s': 12.0,
                                                           'publish_rate_hz': 4.0})
     tuner = launch_node('snake_gait', 'gait_tuner', params={
         **SIM_TIME, 'target_speed': 0.05, 'trials': TRIALS})
@@ -72,6 +73,29 @@ def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_no
     # The paper's gait needs 0.32 W at 0.05 m/s; six trials already halve that.
     assert best < 0.5 * column['cost'][0], column['cost']
     assert np.all(np.abs(column['speed'] - 0.05) < 0.05), column['speed']
+
+    # The tuner ended at its best gait: run it, and measure it as a trial is measured.
+    best_gait = [float(tuner_status(statuses)[f'best_{k}']) for k in
+                 ('alpha', 'beta', 'gamma', 'omega')]
+
+    def running_best():
+        gait = statuses.get('snake_gait: gait_node', {})
+        return all(abs(float(gait.get(k, 'nan')) - v) < 1e-6
+                   for k, v in zip(('alpha', 'beta', 'gamma', 'omega'), best_gait))
+    assert ros_node.spin_until(running_best, 120), statuses.get('snake_gait: gait_node')
+    reached = float(statuses['snake_gait: energy_monitor']['window_start_s'])
+    # reached: the window then started at most window_s (12 s) before the gait arrived.
+    settled = reached + 12.0 + 2 * 2 * np.pi / best_gait[3]      # then 2 periods settle
+    assert ros_node.spin_until(lambda: float(statuses['snake_gait: energy_monitor'][
+        'window_start_s']) > settled, 300)
+    monitor = statuses['snake_gait: energy_monitor']
+    power, speed = float(monitor['power_in']), float(monitor['speed'])
+    print(f'tuned gait alpha {best_gait[0]:.4f} beta {best_gait[1]:.4f} omega '
+          f'{best_gait[3]:.4f}: P_in {power:.5f} W at {speed:.5f} m/s '
+          f'({power / OPTIMUM_POWER - 1:+.1%} of study optimize --speed 0.05)')
+    assert speed == pytest.approx(0.05, rel=0.05 if TRIALS < 40 else 0.03)
+    if TRIALS >= 40:
+        assert power == pytest.approx(OPTIMUM_POWER, rel=0.05)
 
     # Every point the gait published stayed inside the joint limits.
     positions = np.array([p.positions for m in trajectories for p in m.points])

@@ -40,17 +40,18 @@ def measure(gait: SerpenoidParams, surface: str = 'paper_efficient'):
     return run.summary['power_in'], run.summary['speed']
 
 
-def tune(noise: float = 0.0, seed: int = 0) -> GaitTuner:
+def tune(noise: float = 0.0, seed: int = 0, surface: str = 'paper_efficient',
+         trials: int = TRIALS) -> GaitTuner:
     tuner = GaitTuner(TARGET_SPEED, START, BOUNDS)
     rng = np.random.default_rng(seed)
-    for _ in range(TRIALS):
+    for _ in range(trials):
         gait = tuner.ask()
         # Every gait tried is inside the trust region and the joint limits.
         assert BOUNDS.alpha[0] - 1e-12 <= gait.alpha <= BOUNDS.alpha[1] + 1e-12
         assert BOUNDS.beta[0] <= gait.beta <= BOUNDS.beta[1]
         assert 2 * gait.alpha + abs(gait.gamma) <= BOUNDS.position_limit + 1e-12
         assert 2 * gait.alpha * gait.omega <= BOUNDS.velocity_limit + 1e-12
-        power, speed = measure(gait)
+        power, speed = measure(gait, surface)
         tuner.tell(power * (1.0 + noise * rng.standard_normal()), speed)
     return tuner
 
@@ -76,6 +77,27 @@ def test_five_percent_noise_on_the_measured_power():
           f'speed {speed:.4f} m/s')
     assert speed == pytest.approx(TARGET_SPEED, rel=0.03)
     assert power == pytest.approx(OPTIMUM_POWER, rel=0.10)
+
+
+# study optimize --speed 0.05 --ct 0.2 --cn 20 --mode servo (low_ratio, C_T/C_N 0.01):
+# alpha 0.1086, beta 0.7252, omega 0.5098 rad/s, P_in 0.0032320 W (the paper's shape
+# at that speed needs 0.2720 W).
+LOW_RATIO_OPTIMUM_POWER = 0.0032320
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)       # 40 trials of 3 periods up to 12 s each: ~3 min on a busy core
+def test_on_a_second_surface_it_finds_that_surfaces_optimum_untold():
+    """The same start (the paper's gait at paper_efficient's omega for 0.05 m/s) and
+    the same tuner on low_ratio ground: nothing tells it the ground changed."""
+    tuner = tune(surface='low_ratio')
+    best = tuner.best.gait
+    power, speed = measure(best, 'low_ratio')
+    print(f'low_ratio, {TRIALS} trials: alpha {best.alpha:.4f} beta {best.beta:.4f} '
+          f'omega {best.omega:.4f} -> P_in {power:.6f} W '
+          f'({power / LOW_RATIO_OPTIMUM_POWER - 1:+.2%} of that optimum), speed {speed:.4f} m/s')
+    assert speed == pytest.approx(TARGET_SPEED, rel=0.03)
+    assert power == pytest.approx(LOW_RATIO_OPTIMUM_POWER, rel=0.05)
 
 
 def test_bad_targets_and_start_are_refused():

@@ -104,8 +104,13 @@ class TuningSession:
 
     def monitor_window(self, window: MonitorWindow) -> SerpenoidParams | None:
         """The monitor's latest figures: a settled window measures the trial."""
-        if (self.state is not TuningState.SETTLING or window.start_s < self.settled_at_s
-                or window.periods < self.measure_periods):
+        if self.state is not TuningState.SETTLING or window.start_s < self.settled_at_s:
+            return None
+        if window.periods < self.measure_periods:
+            # Settled, yet the monitor's window holds too few periods of this gait.
+            self.reason = (f'waiting for a monitor window of {self.measure_periods} whole '
+                           f'period(s) of {self.trial_gait.period:.2f} s: the energy '
+                           f"monitor's window_s must be longer")
             return None
         self.tuner.tell(window.power_in, window.speed)
         if len(self.tuner.history) >= self.trials:

@@ -33,6 +33,7 @@ def run_trial(s, gait, t0):
     # Windows starting before the trial settled, or without a whole period, do not count.
     assert s.monitor_window(MonitorWindow(settled - 0.1, 3, power, speed)) is None
     assert s.monitor_window(MonitorWindow(settled + 0.1, 0, power, speed)) is None
+    assert "monitor's window_s must be longer" in s.reason
     tried = len(s.history)
     following = s.monitor_window(MonitorWindow(settled + 0.1, 1, power, speed))
     assert len(s.history) == tried + 1 and s.history[-1].power_in == power
