@@ -45,7 +45,8 @@ FAST = BridgeSettings(command_timeout_s=0.1, disable_timeout_s=0.3, feedback_tim
 PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
 # One trajectory followed for a number of cycles, however long a loaded machine takes.
 STREAMING = dataclasses.replace(PATIENT, command_timeout_s=5.0, disable_timeout_s=10.0)
-WAIT_S = 3.0      # deadline for conditions that normally hold within a few cycles
+WAIT_S = 10.0     # s, deadline (scaled) for conditions that normally hold within a few cycles:
+                  # 3 s once ran out in the VM while a silent module came back (CI, stop 13)
 # Python's heartbeat thread can be late by more than the firmware's 100 ms on a loaded
 # machine (SocketCAN sends it from the kernel); only the watchdog test keeps 100 ms.
 PATIENT_FIRMWARE_S = 1.0
