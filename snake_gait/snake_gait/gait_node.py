@@ -42,6 +42,7 @@ from .core.commander import Decision, GaitCommander
 from .core.settings import GaitSettings
 
 DIAGNOSTICS_PERIOD_S = 1.0
+DIAGNOSTIC_NAME = 'snake_gait: gait_node'
 
 
 def _default_parameters(desc) -> dict:
@@ -208,7 +209,7 @@ class GaitNode(Node):
         current: SerpenoidParams = self.generator.current
         level = DiagnosticStatus.WARN if self._clamped_messages else DiagnosticStatus.OK
         self._diagnostics_pub.publish(conversions.status_to_diagnostics(
-            'snake_gait: gait_node', 'serpenoid', level, self.generator.state.value, {
+            DIAGNOSTIC_NAME, 'serpenoid', level, self.generator.state.value, {
                 'state': self.generator.state.value, 'envelope': self.generator.envelope,
                 'alpha': current.alpha, 'beta': current.beta, 'gamma': current.gamma,
                 'omega': current.omega, 'phase': self.generator.phase,

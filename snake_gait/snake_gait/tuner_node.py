@@ -38,14 +38,14 @@ from std_srvs.srv import SetBool, Trigger
 from snake_description import conversions, interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
+from snake_energy.energy_monitor_node import DIAGNOSTIC_NAME as MONITOR_STATUS
 
 from .core.serpenoid import SerpenoidParams
 from .core.tuner import GaitTuner, Trial, TunerBounds
 from .core.tuning_session import MonitorWindow, TuningSession, TuningState
+from .gait_node import DIAGNOSTIC_NAME as GAIT_STATUS
 
 DIAGNOSTIC_NAME = 'snake_gait: gait_tuner'
-GAIT_STATUS = 'snake_gait: gait_node'
-MONITOR_STATUS = 'snake_gait: energy_monitor'
 TRIAL_LAYOUT = ('alpha', 'beta', 'gamma', 'omega', 'power_in', 'speed', 'cost')
 STATUS_PERIOD_S = 1.0
 
