@@ -142,7 +142,11 @@ class SetpointLimiter:
               dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
         """(q, dq, clamped): positions inside the limit and at most ``velocity_limit*dt``
         from ``previous_q``; velocities inside the limit, zero where the position limit
-        stopped a joint, and the slew velocity where the step bound moved it."""
+        stopped a joint, and where the step bound moved it the slew velocity, or on the
+        last step of a slew the velocity that reaches ``q`` in one more ``dt``: a drive
+        moves its reference on with the velocity setpoint until the next one arrives
+        (interpolated position mode), so a full slew velocity there carries the joint
+        past ``q`` (by 0.3 rad at 6 rad/s and a 50 ms interpolation horizon)."""
         q, dq = np.asarray(q, float), np.asarray(dq, float)
         beyond = np.abs(q) > self.position_limit
         limited_q = np.clip(q, -self.position_limit, self.position_limit)
@@ -152,7 +156,10 @@ class SetpointLimiter:
             max_step = self.velocity_limit * dt
             slewing = np.abs(limited_q - previous_q) > max_step
             direction = np.sign(limited_q - previous_q)
-            limited_q = np.where(slewing, previous_q + direction * max_step, limited_q)
-            limited_dq = np.where(slewing, direction * self.velocity_limit, limited_dq)
+            stepped_q = previous_q + direction * max_step
+            remaining = np.abs(limited_q - stepped_q)     # rad still to go after this step
+            slew_dq = direction * np.minimum(self.velocity_limit, remaining / dt)
+            limited_q = np.where(slewing, stepped_q, limited_q)
+            limited_dq = np.where(slewing, slew_dq, limited_dq)
         clamped = bool(np.any(beyond | slewing) or np.any(np.abs(dq) > self.velocity_limit))
         return limited_q, limited_dq, clamped

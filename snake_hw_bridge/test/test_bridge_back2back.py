@@ -45,8 +45,9 @@ FAST = BridgeSettings(command_timeout_s=0.1, disable_timeout_s=0.3, feedback_tim
 PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
 # One trajectory followed for a number of cycles, however long a loaded machine takes.
 STREAMING = dataclasses.replace(PATIENT, command_timeout_s=5.0, disable_timeout_s=10.0)
-WAIT_S = 10.0     # s, deadline (scaled) for conditions that normally hold within a few cycles:
-                  # 3 s once ran out in the VM while a silent module came back (CI, stop 13)
+WAIT_S = 5.0      # s, deadline (scaled) for conditions that normally hold within a few cycles;
+                  # times the VM's TIME_SCALE (>= 30) it stays inside pytest's 300 s timeout,
+                  # so a failure shows its message (rig_summary) instead of a timeout
 # Python's heartbeat thread can be late by more than the firmware's 100 ms on a loaded
 # machine (SocketCAN sends it from the kernel); only the watchdog test keeps 100 ms.
 PATIENT_FIRMWARE_S = 1.0
@@ -170,6 +171,24 @@ def cycle_durations(rig, cycles: int) -> np.ndarray:
         rig.cycle()
         durations.append(time.perf_counter() - start)
     return np.array(durations)
+
+
+def rig_summary(rig) -> str:
+    """What bridge and emulator say about each other, for a failing assertion's message."""
+    bridge, emulator, now = rig.bridge, rig.emulator, time.monotonic()
+    modules = [f'{m.label}: stale {m.stale}, heard {now - m.feedback_s:.2f}/'
+               f'{now - m.status_s:.2f} s ago (FEEDBACK/STATUS), frames {m.feedback_frames}, '
+               f'lag {m.lag_cycles}, state {m.reported_state}' for m in bridge.modules]
+    return '\n'.join([
+        f'bridge {bridge.state.name} ({bridge.reason}), cycles run {len(rig.cycle_times)}, '
+        f'last sync {bridge._last_sync}, rx dropped {bridge.rx.dropped}, '
+        f'last rx error {bridge.last_rx_error!r}, bus {bridge.health}',
+        f'bridge counts {dict(bridge.counts)}', *modules,
+        f'bridge events {list(bridge.events)[-10:]}',
+        f'emulator states {dict(emulator.states)}, faults {emulator.faults}, '
+        f'last sync {emulator.last_sync}, bus {emulator.health}',
+        f'emulator counts {dict(emulator.counts)}',
+        f'emulator events {list(emulator.events)[-10:]}'])
 
 
 def reporting(rig):
@@ -345,7 +364,7 @@ class BridgeBackToBack:
         ok, message = bridge.enable(True, time.monotonic())
         assert not ok and 'module 3 (joint_3) silent' in message
         rig.emulator.set_faults(FaultInjection())
-        assert rig.run_until(lambda: not bridge.modules[2].stale, WAIT_S)
+        assert rig.run_until(lambda: not bridge.modules[2].stale, WAIT_S), rig_summary(rig)
         assert bridge.enable(True, time.monotonic())[0]
         assert bridge.state is BridgeState.ENABLED
 

@@ -15,6 +15,8 @@ import statistics
 import time
 from pathlib import Path
 
+import pytest
+
 SUITE_PATH = (Path(__file__).resolve().parents[2] / 'snake_hw_bridge' / 'test'
               / 'test_bridge_back2back.py')
 CHANNEL = 'vcan0'
@@ -36,6 +38,9 @@ def _load_suite():
 
 
 suite = _load_suite()
+# The suite's deadlines times TIME_SCALE: a failing wait must end (with its message)
+# before pytest's timeout does.
+pytestmark = pytest.mark.timeout(1200)
 
 
 def calibrated_time_scale() -> float:

@@ -326,7 +326,12 @@ def enabled(stack, probe) -> Stack:
 
 # -- the tests, in order --------------------------------------------------------------------
 def test_joint_states_come_back_for_all_nine_modules(enabled, probe):
-    probe.wait(lambda: len(probe.joint_states) >= 20, '20 joint states')
+    # Twenty joint states from now on, with every module enabled: those of the fixture's
+    # enabling (refused, faulted, enabled again while the emulated CPU lagged) are not
+    # the gait. A module disabled mid-move coasts limp: 0.16 rad past where it was at the
+    # 6 rad/s velocity limit (J/b = 27 ms); CI once saw 0.75 rad among them.
+    first = len(probe.joint_states)
+    probe.wait(lambda: len(probe.joint_states) >= first + 20, '20 joint states')
     names = list(DESCRIPTION.joint_names)
     recent = probe.joint_states[-20:]
     for msg in recent:

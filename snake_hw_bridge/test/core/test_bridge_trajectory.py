@@ -82,3 +82,20 @@ def test_inside_the_limits_nothing_changes():
     assert not clamped
     np.testing.assert_array_equal(q_out, q)
     np.testing.assert_array_equal(dq_out, dq)
+
+
+def test_a_slew_ends_at_its_target_without_carrying_the_reference_past_it():
+    # A drive moves its reference on with the velocity setpoint until the next setpoint
+    # (interpolated position mode): at the end of a slew that velocity must not carry it
+    # past the target (the full 6 rad/s did, by 0.15 rad, at a 10 Hz control rate).
+    target, dt = np.array([1.0, -1.3, 0.2]), 0.1
+    q = np.zeros(3)
+    for step in range(4):
+        q_next, dq, clamped = LIMITER.apply(target, np.zeros(3), q, dt)
+        carried = q_next + dq * dt            # where the reference is one period later
+        low, high = np.minimum(q, target), np.maximum(q, target)
+        assert np.all((carried >= low - 1e-12) & (carried <= high + 1e-12)), (step, carried)
+        far = np.abs(target - q) > 2 * LIMITER.velocity_limit * dt
+        np.testing.assert_allclose(np.abs(dq[far]), LIMITER.velocity_limit)  # slewing on
+        q = q_next
+    np.testing.assert_allclose(q, target)
