@@ -47,3 +47,13 @@ ENERGY_FIGURE_NAMES = ('power_in', 'power_in_peak', 'work_positive', 'work_negat
                        'energy_total', 'power_instant', 'power_per_joint', 'arc_speed',
                        'turning_radius')
 ENERGY_TOPICS = tuple(f'/{ENERGY_MONITOR_NODE}/{name}' for name in ENERGY_FIGURE_NAMES)
+
+# The gait tuner's results under its node name (std_msgs/Float64MultiArray, latched):
+# one row per trial, columns TUNER_TRIAL_LAYOUT (rad, rad, rad, rad/s, W, m/s, -), the
+# second layout dimension's label is the columns joined by commas. ``history`` holds
+# every trial so far, ``best`` the best one.
+TUNER_NODE = 'gait_tuner'
+TUNER_TRIAL_LAYOUT = ('alpha', 'beta', 'gamma', 'omega', 'power_in', 'speed', 'cost')
+TUNER_HISTORY_TOPIC = f'/{TUNER_NODE}/history'
+TUNER_BEST_TOPIC = f'/{TUNER_NODE}/best'
+TUNER_TOPICS = (TUNER_HISTORY_TOPIC, TUNER_BEST_TOPIC)

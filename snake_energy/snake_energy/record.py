@@ -43,10 +43,11 @@ from .bags import STORAGES, BagError, BagWriter, make_qos, recording_qos, subscr
 from .bags.recover import recover_bag
 from .bags.writer import FLUSH_PERIOD_S
 
-# The stack's topics and the energy monitor's figures (snake_description.interface).
+# The stack's topics, the energy monitor's figures and the gait tuner's results
+# (snake_description.interface; a topic nobody publishes is not in the bag).
 DEFAULT_TOPICS = (interface.TRAJECTORY_TOPIC, interface.JOINT_STATES_TOPIC,
                   interface.ODOM_TOPIC, interface.DIAGNOSTICS_TOPIC,
-                  *interface.ENERGY_TOPICS)
+                  *interface.ENERGY_TOPICS, *interface.TUNER_TOPICS)
 GRAPH_POLL_PERIOD_S = 0.2
 # After a stop request, keep taking messages until none came for DRAIN_QUIET_S
 # (at most DRAIN_S): those the publishers sent before the signal and still in

@@ -19,8 +19,9 @@ gait measured so far (or the start gait).
 Services: ``~/enable`` (std_srvs/SetBool: true starts or goes on, false stops at
 the best gait so far), ``~/reset`` (std_srvs/Trigger: forget every trial).
 Publishes ``~/best`` and ``~/history`` (std_msgs/Float64MultiArray, rows of
-:data:`TRIAL_LAYOUT`, history latched) and a ``/diagnostics`` status
-'snake_gait: gait_tuner'.
+:data:`TRIAL_LAYOUT`, history latched; ``snake_description.interface``) and a
+``/diagnostics`` status 'snake_gait: gait_tuner'. ``record`` records both by default;
+``study tuner-path --bag BAG`` draws the run over the model's power map.
 """
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ from .core.tuning_session import MonitorWindow, TuningSession, TuningState
 from .gait_node import DIAGNOSTIC_NAME as GAIT_STATUS
 
 DIAGNOSTIC_NAME = 'snake_gait: gait_tuner'
-TRIAL_LAYOUT = ('alpha', 'beta', 'gamma', 'omega', 'power_in', 'speed', 'cost')
+TRIAL_LAYOUT = interface.TUNER_TRIAL_LAYOUT
 STATUS_PERIOD_S = 1.0
 
 _PARAMETERS = {

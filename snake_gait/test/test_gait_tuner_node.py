@@ -22,6 +22,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from snake_description import interface
 from snake_description.description import load_description
+from snake_energy.bags.tuner_history import read_tuner_history
 from snake_gait.tuner_node import DIAGNOSTIC_NAME, TRIAL_LAYOUT
 
 ROBOT = load_description()
@@ -36,7 +37,8 @@ def tuner_status(statuses):
 
 
 @pytest.mark.slow
-def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_node, ros_node):
+def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_node, ros_node,
+                                                                       tmp_path):
     launch_node('snake_sim', 'sim_node', params={'real_time_factor': 4.0, 'publish_clock': True,
                                                   'surface': 'paper_efficient'})
     launch_node('snake_gait', 'gait_node', params={**SIM_TIME, **START, 'horizon_s': 0.5,
@@ -52,6 +54,9 @@ def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_no
         DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
         lambda msg: statuses.update({s.name: {kv.key: kv.value for kv in s.values}
                                      for s in msg.status}), 50)
+    # The tuner's results as `record` keeps them for `study tuner-path`.
+    recorder = launch_node('snake_energy', 'record', '--output', str(tmp_path / 'bag'),
+                           '--topics', *interface.TUNER_TOPICS)
     tuner.wait_for_output(r'waiting for ~/enable', timeout=60)
 
     answers = []
@@ -70,6 +75,9 @@ def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_no
     print(f'tuner on the sim stack, {TRIALS} trials: cost per trial '
           f'{np.round(column["cost"], 4).tolist()} W, best {best:.5f} W')
     assert best == pytest.approx(column['cost'].min())
+    assert recorder.stop() == 0, recorder.output()
+    recorded = read_tuner_history(tmp_path / 'bag')
+    assert [[t[k] for k in TRIAL_LAYOUT] for t in recorded] == rows.tolist()
     # The paper's gait needs 0.32 W at 0.05 m/s; six trials already halve that.
     assert best < 0.5 * column['cost'][0], column['cost']
     assert np.all(np.abs(column['speed'] - 0.05) < 0.05), column['speed']

@@ -9,6 +9,8 @@ Subcommands (each writes JSON + CSV + PNG into ``--output``, default
   figure6    efficient versus badly tuned gait on the circular path
   optimize   least-power (alpha, beta, omega) at a target speed (--json: one object)
   gait-map   regenerate snake_gait's gait map (the data file the gait node reads)
+  tuner-path the gait tuner's run (from a bag's /gait_tuner/history) over the model's
+             power map at the target speed: power and speed per trial, path in (alpha, beta)
 
 Rollouts are cached under ``--cache`` (default ``out/cache``), batched and run on
 all cores, or on a Dask cluster with ``--scheduler tcp://host:port``.
@@ -23,11 +25,14 @@ import math
 import sys
 import time
 
+import matplotlib.colors
 import numpy as np
 import yaml
 
 from snake_description.cli_types import positive_number
 from snake_description.description import DescriptionError, load_description
+from snake_energy.bags import BagError
+from snake_energy.bags.tuner_history import TunerHistoryError, read_tuner_history
 from snake_energy.core.figures import cost_of_transport
 
 from .study_core import output, studies
@@ -36,8 +41,11 @@ from .study_core.cases import RolloutCase
 from .study_core.optimize import OBJECTIVES, Bounds, SpeedOutOfReach, optimize_gait
 from .study_core.runner import ParallelMap
 from .study_core.sweeps import Evaluator, EvaluatorFactory
+from .study_core.tuner_path import power_map
 
-SUBCOMMANDS = ('table2', 'figure4', 'figure5', 'figure6', 'optimize', 'gait-map')
+SUBCOMMANDS = ('table2', 'figure4', 'figure5', 'figure6', 'optimize', 'gait-map', 'tuner-path')
+# These model the description's robot (its link count); the paper's figures use n = 8.
+ROBOT_COMMANDS = ('optimize', 'gait-map', 'tuner-path')
 
 
 class _Parser(argparse.ArgumentParser):
@@ -92,6 +100,16 @@ def build_parser() -> argparse.ArgumentParser:
     gm.add_argument('--ratios', type=_list(float), default=[0.01, 0.02, 0.05, 0.1, 0.2, 0.5])
     gm.add_argument('--omegas', type=_list(float), default=[0.5, 1.0, 2.0, 3.0, 4.0])
     gm.add_argument('--map-file', help='where to write the map (default: snake_gait config)')
+    tp = sub.add_parser('tuner-path', parents=[common],
+                        help="the gait tuner's run over the model's power map")
+    tp.add_argument('--bag', required=True, help='a bag with /gait_tuner/history (record)')
+    tp.add_argument('--speed', type=positive_number,
+                    help='m/s, the tuner\'s target speed (default: the median measured speed)')
+    tp.add_argument('--grid', type=int, default=9, help='map points per axis (>= 2)')
+    tp.add_argument('--omega', type=positive_number,
+                    help='rad/s of the map\'s rollouts (default: the best trial\'s, which '
+                         'holds the target speed; the map scales each rollout to the speed '
+                         'by (V/V_rollout)^2, exact only near that omega)')
     return parser
 
 
@@ -122,7 +140,7 @@ def main(argv=None) -> int:
         parser.error(f'--scheduler must look like tcp://host:port, got {args.scheduler!r}')
     try:
         description = load_description()
-        default_links = description.n_links if args.command in ('optimize', 'gait-map') else 8
+        default_links = description.n_links if args.command in ROBOT_COMMANDS else 8
         base = _base_case(args, description, default_links)
     except (ValueError, DescriptionError) as error:
         parser.error(str(error))
@@ -254,8 +272,46 @@ def _gait_map(args, description, base, evaluate, pmap, factory, folder):
     return output.format_table(rows, list(rows[0])) + f'\nmap written to {target}'
 
 
+def _tuner_path(args, description, base, evaluate, pmap, factory, folder):
+    from snake_gait.core.tuner import TunerBounds
+    if args.grid < 2:
+        raise StudyInputError(f'--grid must be >= 2, got {args.grid}')
+    try:
+        trials = read_tuner_history(args.bag)
+    except (TunerHistoryError, BagError) as error:
+        raise StudyInputError(f'--bag: {error}') from None
+    speed = args.speed or float(np.median([t['speed'] for t in trials]))
+    best = min(range(len(trials)), key=lambda k: trials[k]['cost'])
+    omega = args.omega or trials[best]['omega']
+    # The tuner's default trust region, widened to every gait the run tried.
+    region = TunerBounds()
+    alphas = np.linspace(min(region.alpha[0], *(t['alpha'] for t in trials)),
+                         max(region.alpha[1], *(t['alpha'] for t in trials)), args.grid)
+    betas = np.linspace(min(region.beta[0], *(t['beta'] for t in trials)),
+                        max(region.beta[1], *(t['beta'] for t in trials)), args.grid)
+    landscape = power_map(evaluate, base, speed, alphas, betas, omega)
+    rows = [{'trial': k + 1, **t, 'model_power_at_speed': landscape.at(t['alpha'], t['beta']),
+             'best_so_far_power_in': min(u['power_in'] for u in trials[:k + 1])}
+            for k, t in enumerate(trials)]
+    least = landscape.least
+    meta = {'case': dataclasses.asdict(base), 'bag': str(args.bag), 'target_speed': speed,
+            'map': {'alphas': landscape.alphas, 'betas': landscape.betas,
+                    'power_at_speed': landscape.power, 'omega': landscape.omega},
+            'map_least': {'alpha': least[0], 'beta': least[1], 'power_at_speed': least[2]},
+            'best_trial': best + 1}
+    output.write_results(folder, 'tuner_path', rows, meta, _plot_tuner_path)
+    return (output.format_table(rows[::max(1, len(rows) // 12)],
+                                ['trial', 'alpha', 'beta', 'omega', 'power_in', 'speed',
+                                 'model_power_at_speed']) +
+            f'\nbest trial {best + 1}: alpha {trials[best]["alpha"]:.4f} beta '
+            f'{trials[best]["beta"]:.4f} omega {trials[best]["omega"]:.4f}, P_in '
+            f'{trials[best]["power_in"]:.4g} W at {trials[best]["speed"]:.4g} m/s; the map\'s '
+            f'least on its {args.grid}x{args.grid} grid: alpha {least[0]:.3f} beta {least[1]:.3f}, '
+            f'{least[2]:.4g} W at {speed:.4g} m/s')
+
+
 _COMMANDS = {'table2': _table2, 'figure4': _figure4, 'figure5': _figure5, 'figure6': _figure6,
-             'optimize': _optimize, 'gait-map': _gait_map}
+             'optimize': _optimize, 'gait-map': _gait_map, 'tuner-path': _tuner_path}
 
 
 def _plot_table2(figure, rows, meta):
@@ -328,6 +384,43 @@ def _plot_gait_map(figure, rows, meta):
     axis.set_xlabel('omega [rad/s]')
     axis.set_ylabel('V_cm [m/s]')
     axis.legend(fontsize=7)
+
+
+def _plot_tuner_path(figure, rows, meta):
+    grid = meta['map']
+    axis = figure.add_subplot(1, 2, 1)
+    power = np.asarray(grid['power_at_speed'], float)
+    finite = np.isfinite(power)
+    levels = np.geomspace(power[finite].min(), power[finite].max(), 15) if finite.sum() > 1 \
+        else None
+    contours = axis.contourf(grid['betas'], grid['alphas'], np.where(finite, power, np.nan),
+                             levels=levels, norm=matplotlib.colors.LogNorm(), cmap='viridis')
+    figure.colorbar(contours, ax=axis, ticks=None if levels is None else levels[::2],
+                    format='%.3g', label=f'model P_in at {meta["target_speed"]:.3g} m/s [W]')
+    axis.plot([r['beta'] for r in rows], [r['alpha'] for r in rows], '.-', color='white', lw=0.8)
+    axis.plot(rows[0]['beta'], rows[0]['alpha'], 'o', color='orange', label='first trial')
+    best = rows[meta['best_trial'] - 1]
+    axis.plot(best['beta'], best['alpha'], '*', ms=14, color='red', label='best trial')
+    least = meta['map_least']
+    axis.plot(least['beta'], least['alpha'], 'x', ms=10, color='black', label="map's least",
+              clip_on=False)
+    axis.set_xlabel('beta [rad]')
+    axis.set_ylabel('alpha [rad]')
+    axis.legend(fontsize=7)
+    trials = [r['trial'] for r in rows]
+    axis = figure.add_subplot(2, 2, 2)
+    axis.plot(trials, [r['power_in'] for r in rows], 'o-', label='measured P_in')
+    axis.plot(trials, [r['best_so_far_power_in'] for r in rows], '--', label='best so far')
+    axis.plot(trials, [r['model_power_at_speed'] for r in rows], 's:', ms=3,
+              label='model at the target speed')
+    axis.set_yscale('log')
+    axis.set_ylabel('P_in [W]')
+    axis.legend(fontsize=7)
+    axis = figure.add_subplot(2, 2, 4)
+    axis.plot(trials, [r['speed'] for r in rows], 'o-')
+    axis.axhline(meta['target_speed'], color='gray', ls='--')
+    axis.set_xlabel('trial')
+    axis.set_ylabel('measured speed [m/s]')
 
 
 if __name__ == '__main__':
