@@ -32,6 +32,7 @@ from snake_hw_bridge.core.canbus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, BusCo
 from snake_hw_bridge.core.diagnostics import Level
 from snake_hw_bridge.core.emulator import FaultInjection
 from snake_hw_bridge.core.loopback import LoopbackRig, virtual_config
+from snake_hw_bridge.core.servo_model import ServoParams
 from snake_hw_bridge.core.trajectory import SetpointLimiter, TrajectoryRejected, step_dt
 
 DESCRIPTION = load_description()
@@ -97,6 +98,15 @@ def scaled_settings(settings: BridgeSettings, time_scale: float) -> BridgeSettin
         command_timeout_s=settings.command_timeout_s * time_scale,
         disable_timeout_s=settings.disable_timeout_s * time_scale,
         status_timeout_s=settings.status_timeout_s * time_scale)
+
+
+def scaled_servo(time_scale: float) -> ServoParams:
+    """The emulated servos with their integration sub-step ``time_scale`` times longer
+    (backward Euler, stable at any step): at 0.5 ms the integration was two thirds of the
+    emulator's work per SYNC (4x the bridge's cycle), and in the VM it fell behind the
+    stretched control loop for good."""
+    servo = ServoParams.from_description(DESCRIPTION)
+    return dataclasses.replace(servo, max_substep_s=servo.max_substep_s * time_scale)
 
 
 class ScaledRig(LoopbackRig):
@@ -221,7 +231,7 @@ class BridgeBackToBack:
                 faults = dataclasses.replace(faults, reply_delay_s=faults.reply_delay_s * scale)
             rig = ScaledRig(self.bus_config(), DESCRIPTION, scaled_settings(settings, scale),
                             faults, watchdog_timeout_s=watchdog_timeout_s * scale,
-                            time_scale=scale)
+                            servo=scaled_servo(scale), time_scale=scale)
             rigs.append(rig)
             return rig
         yield make
