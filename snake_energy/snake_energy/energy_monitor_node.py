@@ -42,6 +42,7 @@ from trajectory_msgs.msg import JointTrajectory
 from snake_description import conversions, interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
+from snake_description.parameter_checks import positive_parameter
 
 from .core.energy import EnergyFigures, RollingEnergyMonitor
 from .core.tracking import TrackingWindow, tracking_percent
@@ -83,7 +84,7 @@ class EnergyMonitorNode(Node):
             values['window_s'], period_s=values['period_s'] or None,
             total_mass=values['total_mass'] or robot.total_mass, c_t=c_t,
             link_length=robot.link.length, gravity=robot.gravity)
-        _positive('publish_rate_hz', values['publish_rate_hz'])
+        positive_parameter('publish_rate_hz', values['publish_rate_hz'])
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._epoch_ns: int | None = None   # first stamp: times are kept relative to it
@@ -211,11 +212,6 @@ def _number(name: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ValueError(f'{name} must be a finite number, got {value!r}')
     return float(value)
-
-
-def _positive(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f'{name} must be > 0, got {value}')
 
 
 def main(args=None):

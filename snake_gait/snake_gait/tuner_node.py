@@ -39,6 +39,7 @@ from std_srvs.srv import SetBool, Trigger
 from snake_description import conversions, interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
+from snake_description.parameter_checks import interval_parameter, positive_parameter
 from snake_energy.energy_monitor_node import DIAGNOSTIC_NAME as MONITOR_STATUS
 
 from .core.serpenoid import SerpenoidParams
@@ -71,9 +72,9 @@ class GaitTunerNode(Node):
                 description=text, read_only=True))
         p = {name: self.get_parameter(name).value for name in _PARAMETERS}
         self._robot = load_description()
-        self._target_speed = _positive('target_speed', p['target_speed'])
-        self._bounds = TunerBounds(alpha=_interval('alpha_bounds', p['alpha_bounds']),
-                                   beta=_interval('beta_bounds', p['beta_bounds']),
+        self._target_speed = positive_parameter('target_speed', p['target_speed'])
+        self._bounds = TunerBounds(alpha=interval_parameter('alpha_bounds', p['alpha_bounds']),
+                                   beta=interval_parameter('beta_bounds', p['beta_bounds']),
                                    position_limit=self._robot.limits.position,
                                    velocity_limit=self._robot.limits.velocity)
         self._session_args = dict(trials=p['trials'], settle_periods=p['settle_periods'],
@@ -239,19 +240,6 @@ def _trial_rows(trials: list[Trial]) -> Float64MultiArray:
                                           stride=len(TRIAL_LAYOUT))]
     msg.data = [v for t in trials for v in _trial_values(t)]
     return msg
-
-
-def _positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value > 0):
-        raise ValueError(f'{name} must be a number > 0, got {value!r}')
-    return float(value)
-
-
-def _interval(name: str, value) -> tuple[float, float]:
-    if len(value) != 2 or not all(math.isfinite(v) for v in value) or not value[0] < value[1]:
-        raise ValueError(f'{name} must be [low, high] with low < high, got {list(value)}')
-    return float(value[0]), float(value[1])
 
 
 def main(args=None) -> int:

@@ -35,6 +35,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from snake_description import conversions, interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
+from snake_description.parameter_checks import positive_parameter
 
 from .core.model import SnakeModel
 from .core.terrain import (
@@ -68,7 +69,7 @@ class TerrainEstimatorNode(Node):
         values = {name: self.get_parameter(name).value for name in _PARAMETERS}
         for name, (default, _) in _PARAMETERS.items():
             if isinstance(default, float):
-                values[name] = _positive(name, values[name])
+                values[name] = positive_parameter(name, values[name])
         robot = load_description()
         start = robot.surface(values['surface'] or None)    # DescriptionError: exit 2
         self._initial = (start.c_t, start.c_n)
@@ -167,13 +168,6 @@ def _layout():
     layout = Float64MultiArray().layout
     layout.dim = [MultiArrayDimension(label=ARRAY_LAYOUT, size=5, stride=5)]
     return layout
-
-
-def _positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f'{name} must be a number > 0, got {value!r}')
-    return float(value)
 
 
 def main(args=None) -> int:
