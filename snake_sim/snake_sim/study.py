@@ -291,7 +291,7 @@ def _tuner_path(args, description, base, evaluate, pmap, factory, folder):
                         max(region.beta[1], *(t['beta'] for t in trials)), args.grid)
     landscape = power_map(evaluate, base, speed, alphas, betas, omega)
     rows = [{'trial': k + 1, **t, 'model_power_at_speed': landscape.at(t['alpha'], t['beta']),
-             'best_so_far_power_in': min(u['power_in'] for u in trials[:k + 1])}
+             'best_so_far_cost': min(u['cost'] for u in trials[:k + 1])}
             for k, t in enumerate(trials)]
     least = landscape.least
     meta = {'case': dataclasses.asdict(base), 'bag': str(args.bag), 'target_speed': speed,
@@ -301,7 +301,7 @@ def _tuner_path(args, description, base, evaluate, pmap, factory, folder):
             'best_trial': best + 1}
     output.write_results(folder, 'tuner_path', rows, meta, _plot_tuner_path)
     return (output.format_table(rows[::max(1, len(rows) // 12)],
-                                ['trial', 'alpha', 'beta', 'omega', 'power_in', 'speed',
+                                ['trial', 'alpha', 'beta', 'omega', 'power_in', 'speed', 'cost',
                                  'model_power_at_speed']) +
             f'\nbest trial {best + 1}: alpha {trials[best]["alpha"]:.4f} beta '
             f'{trials[best]["beta"]:.4f} omega {trials[best]["omega"]:.4f}, P_in '
@@ -398,9 +398,11 @@ def _plot_tuner_path(figure, rows, meta):
     figure.colorbar(contours, ax=axis, ticks=None if levels is None else levels[::2],
                     format='%.3g', label=f'model P_in at {meta["target_speed"]:.3g} m/s [W]')
     axis.plot([r['beta'] for r in rows], [r['alpha'] for r in rows], '.-', color='white', lw=0.8)
-    axis.plot(rows[0]['beta'], rows[0]['alpha'], 'o', color='orange', label='first trial')
+    axis.plot(rows[0]['beta'], rows[0]['alpha'], 'o', color='orange', label='first trial',
+              clip_on=False)
     best = rows[meta['best_trial'] - 1]
-    axis.plot(best['beta'], best['alpha'], '*', ms=14, color='red', label='best trial')
+    axis.plot(best['beta'], best['alpha'], '*', ms=14, color='red', label='best trial',
+              clip_on=False)
     least = meta['map_least']
     axis.plot(least['beta'], least['alpha'], 'x', ms=10, color='black', label="map's least",
               clip_on=False)
@@ -409,10 +411,13 @@ def _plot_tuner_path(figure, rows, meta):
     axis.legend(fontsize=7)
     trials = [r['trial'] for r in rows]
     axis = figure.add_subplot(2, 2, 2)
-    axis.plot(trials, [r['power_in'] for r in rows], 'o-', label='measured P_in')
-    axis.plot(trials, [r['best_so_far_power_in'] for r in rows], '--', label='best so far')
+    # The tuner's cost is the measured P_in scaled to the target speed: the map's quantity.
+    axis.plot(trials, [r['cost'] for r in rows], 'o-', label='measured, at the target speed')
+    axis.plot(trials, [r['best_so_far_cost'] for r in rows], '--', label='best so far')
     axis.plot(trials, [r['model_power_at_speed'] for r in rows], 's:', ms=3,
-              label='model at the target speed')
+              label='model, at the target speed')
+    axis.plot(trials, [r['power_in'] for r in rows], '.', color='gray',
+              label='measured, at the measured speed')
     axis.set_yscale('log')
     axis.set_ylabel('P_in [W]')
     axis.legend(fontsize=7)

@@ -62,7 +62,7 @@ def test_the_run_is_drawn_over_the_power_the_model_needs_at_the_target_speed(tmp
     rows, meta = result['rows'], result['meta']
     layout = interface.TUNER_TRIAL_LAYOUT
     assert [tuple(r[k] for k in layout) for r in rows] == TRIALS     # all, in order
-    assert [r['best_so_far_power_in'] for r in rows] == [0.30, 0.20, 0.18, 0.18]
+    assert [r['best_so_far_cost'] for r in rows] == [0.28, 0.21, 0.18, 0.18]
     power = np.array(meta['map']['power_at_speed'])
     assert power.shape == (3, 3) and np.all(np.isfinite(power) & (power > 0))
     assert meta['map']['alphas'] == pytest.approx([0.1, 0.425, 0.75])
