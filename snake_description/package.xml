@@ -10,6 +10,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <!-- conversions.py: the interface's message layouts (builtin_interfaces comes with rclpy) -->
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>

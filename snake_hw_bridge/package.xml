@@ -11,6 +11,7 @@
   <!-- only for module_emulator's body_model:=dynamics (imported lazily) -->
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-can</exec_depend>

@@ -12,9 +12,12 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
+
+from . import interface
 
 
 def _split_ns(seconds: float) -> tuple[int, int]:
@@ -87,3 +90,28 @@ def odometry_planar_pose(msg: Odometry) -> tuple[float, float, float]:
     p, o = msg.pose.pose.position, msg.pose.pose.orientation
     yaw = math.atan2(2.0 * (o.w * o.z + o.x * o.y), 1.0 - 2.0 * (o.y * o.y + o.z * o.z))
     return p.x, p.y, yaw
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """Rotation by ``yaw`` rad about z (hand-written: tf_transformations is not on PyPI)."""
+    return Quaternion(z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def planar_odometry(pose, velocity, stamp: Time) -> Odometry:
+    """REP-105 ``odom -> base_link`` of a body moving in the plane.
+
+    pose: (x m, y m, yaw rad) of ``base_link`` in ``odom``; velocity: (vx m/s, vy m/s,
+    yaw rate rad/s) of that frame, expressed in ``odom``. The message's twist is in the
+    child frame, as nav_msgs/Odometry defines it.
+    """
+    msg = Odometry(child_frame_id=interface.BASE_FRAME)
+    msg.header.stamp, msg.header.frame_id = stamp, interface.ODOM_FRAME
+    x, y, yaw = (float(v) for v in pose)
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation = yaw_quaternion(yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
+    vx, vy, yaw_rate = (float(v) for v in velocity)
+    msg.twist.twist.linear.x = c * vx + s * vy
+    msg.twist.twist.linear.y = -s * vx + c * vy
+    msg.twist.twist.angular.z = yaw_rate
+    return msg

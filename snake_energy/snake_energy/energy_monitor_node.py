@@ -19,7 +19,9 @@ Publishes, at ``publish_rate_hz`` (wall):
       m/s, turning_radius m; definitions in snake_energy.core.figures), plus
       ``~/energy_total`` J, the input work since the monitor started;
   ``~/power_per_joint`` std_msgs/Float64MultiArray, W, tail to head;
-  ``/diagnostics`` one status 'snake_gait: energy_monitor' with every figure;
+  ``/diagnostics`` one status 'snake_gait: energy_monitor' with every figure
+      (``window_start_s`` counted from the first message stamp, and
+      ``window_start_stamp_s`` on the stamps' own clock, as other nodes' stamps);
 and on every joint state ``~/power_instant`` std_msgs/Float64, W, sum tau_i dphi_i.
 NaN means "not available" (no odometry, no period yet, no c_t).
 """
@@ -172,7 +174,8 @@ class EnergyMonitorNode(Node):
         self._per_joint_pub.publish(Float64MultiArray(data=list(figures.power_per_joint)))
         self._diagnostics_pub.publish(conversions.status_to_diagnostics(
             DIAGNOSTIC_NAME, 'energy', _level(figures), _summary(figures),
-            _diagnostic_values(figures, self.monitor), self.get_clock().now().to_msg()))
+            _diagnostic_values(figures, self.monitor, self._epoch_ns),
+            self.get_clock().now().to_msg()))
 
 
     def _with_tracking(self, figures: EnergyFigures) -> EnergyFigures:
@@ -184,8 +187,14 @@ class EnergyMonitorNode(Node):
                                    tracking_error_percent=tracking_percent(rms, amplitude))
 
 
-def _diagnostic_values(figures: EnergyFigures, monitor: RollingEnergyMonitor) -> dict:
+def _diagnostic_values(figures: EnergyFigures, monitor: RollingEnergyMonitor,
+                       epoch_ns: int | None) -> dict:
     values = figures.as_dict()
+    # window_start_s counts from the first message stamp; this one is on the stamps'
+    # own clock (s since its epoch: the wall clock's, or /clock's), as other nodes'
+    # header stamps are.
+    values['window_start_stamp_s'] = (epoch_ns * 1e-9 + figures.window_start_s
+                                      if epoch_ns is not None else math.nan)
     per_joint = values.pop('power_per_joint')
     values.update({f'power_joint_{k + 1}': p for k, p in enumerate(per_joint)})
     values.update(energy_total=monitor.work_total, samples=monitor.samples_total,

@@ -10,7 +10,7 @@ and slew limits stay in force, and it starts from the gait the gait node runs wh
 ``target_speed``).
 
 Reads ``/diagnostics``: the gait node's status (its current gait: the slew is over
-when it equals the trial's), the energy monitor's (``window_start_s``,
+when it equals the trial's), the energy monitor's (``window_start_stamp_s``,
 ``periods_averaged``, ``power_in`` W, ``speed`` m/s: the net speed over whole periods,
 from /odom in the sim stack or a measured /odom on the robot) and every other
 status: any ERROR (a fault, the bridge's e-stop) stops the run and sets the best
@@ -165,7 +165,10 @@ class GaitTunerNode(Node):
         if self._session is None:
             return
         try:
-            window = MonitorWindow(float(values['window_start_s']),
+            # The window's start on the stamps' clock: the gait node's status stamps are
+            # on it (window_start_s counts from the monitor's first message: on the wall
+            # clock, 1.7e9 s apart, and no window would ever start after a settle).
+            window = MonitorWindow(float(values['window_start_stamp_s']),
                                    int(values['periods_averaged']),
                                    float(values['power_in']), float(values['speed']))
         except (KeyError, ValueError):

@@ -27,6 +27,9 @@ from snake_gait.tuner_node import DIAGNOSTIC_NAME, TRIAL_LAYOUT
 
 ROBOT = load_description()
 TRIALS = int(os.environ.get('TUNER_TRIALS', '6'))
+# Through the CAN bridge the stack runs in real time: 2 trials in CI show the chain,
+# HIL_TUNER_TRIALS=40 measures the convergence (about 15 min).
+HIL_TRIALS = int(os.environ.get('HIL_TUNER_TRIALS', '2'))
 START = {'alpha': 0.7, 'beta': 0.8, 'gamma': 0.0, 'omega': 1.856}   # 0.05 m/s, 0.32 W
 OPTIMUM_POWER = 0.025551        # W, study optimize --speed 0.05 (servo mode, this model)
 SIM_TIME = {'use_sim_time': True}
@@ -34,6 +37,42 @@ SIM_TIME = {'use_sim_time': True}
 
 def tuner_status(statuses):
     return statuses.get(DIAGNOSTIC_NAME, {})
+
+
+def watch_statuses(ros_node) -> dict:
+    """name -> {key: value} of the latest status of every /diagnostics publisher."""
+    statuses = {}
+    ros_node.create_subscription(
+        DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
+        lambda msg: statuses.update({s.name: {kv.key: kv.value for kv in s.values}
+                                     for s in msg.status}), 50)
+    return statuses
+
+
+def run_tuner(ros_node, tuner, statuses, histories, trials):
+    """Enable the tuner, wait until it is done: (the trials as {column: array}, a
+    predicate that asks ~/enable again and says whether it was accepted)."""
+    answers = []
+
+    def enable():
+        answers.append(ros_node.call(SetBool, '/gait_tuner/enable', SetBool.Request(data=True)))
+        return answers[-1].success
+    tuner.wait_for_output(r'waiting for ~/enable', timeout=60)
+    # The tuner starts once it has seen the gait node (status and parameter service).
+    assert ros_node.spin_until(enable, 60), (answers[-1].message, tuner.output())
+    assert ros_node.spin_until(lambda: tuner_status(statuses).get('state') == 'done',
+                               300 + 60 * trials), (tuner_status(statuses), tuner.output())
+    rows = np.array(histories[-1].data).reshape(-1, len(TRIAL_LAYOUT))
+    assert len(rows) == trials
+    return {name: rows[:, k] for k, name in enumerate(TRIAL_LAYOUT)}, enable
+
+
+def assert_inside_the_joint_limits(trajectories):
+    positions = np.array([p.positions for m in trajectories for p in m.points])
+    velocities = np.array([p.velocities for m in trajectories for p in m.points])
+    assert len(positions) > 100
+    assert np.abs(positions).max() <= ROBOT.limits.position + 1e-9
+    assert np.abs(velocities).max() <= ROBOT.limits.velocity + 1e-9
 
 
 @pytest.mark.slow
@@ -48,29 +87,13 @@ def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_no
     tuner = launch_node('snake_gait', 'gait_tuner', params={
         **SIM_TIME, 'target_speed': 0.05, 'trials': TRIALS})
     trajectories = ros_node.collect(JointTrajectory, interface.TRAJECTORY_TOPIC, 50)
-    histories = ros_node.collect(Float64MultiArray, '/gait_tuner/history', 10)
-    statuses = {}
-    ros_node.create_subscription(
-        DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
-        lambda msg: statuses.update({s.name: {kv.key: kv.value for kv in s.values}
-                                     for s in msg.status}), 50)
+    histories = ros_node.collect(Float64MultiArray, interface.TUNER_HISTORY_TOPIC, 10)
+    statuses = watch_statuses(ros_node)
     # The tuner's results as `record` keeps them for `study tuner-path`.
     recorder = launch_node('snake_energy', 'record', '--output', str(tmp_path / 'bag'),
                            '--topics', *interface.TUNER_TOPICS)
-    tuner.wait_for_output(r'waiting for ~/enable', timeout=60)
-
-    answers = []
-
-    def enable():
-        answers.append(ros_node.call(SetBool, '/gait_tuner/enable', SetBool.Request(data=True)))
-        return answers[-1].success
-    # The tuner starts once it has seen the gait node (status and parameter service).
-    assert ros_node.spin_until(enable, 60), (answers[-1].message, tuner.output())
-    assert ros_node.spin_until(lambda: tuner_status(statuses).get('state') == 'done',
-                               300 + 60 * TRIALS), (tuner_status(statuses), tuner.output())
+    column, enable = run_tuner(ros_node, tuner, statuses, histories, TRIALS)
     rows = np.array(histories[-1].data).reshape(-1, len(TRIAL_LAYOUT))
-    assert len(rows) == TRIALS
-    column = {name: rows[:, k] for k, name in enumerate(TRIAL_LAYOUT)}
     best = float(tuner_status(statuses)['best_cost'])
     print(f'tuner on the sim stack, {TRIALS} trials: cost per trial '
           f'{np.round(column["cost"], 4).tolist()} W, best {best:.5f} W')
@@ -106,11 +129,7 @@ def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_no
         assert power == pytest.approx(OPTIMUM_POWER, rel=0.05)
 
     # Every point the gait published stayed inside the joint limits.
-    positions = np.array([p.positions for m in trajectories for p in m.points])
-    velocities = np.array([p.velocities for m in trajectories for p in m.points])
-    assert len(positions) > 100
-    assert np.abs(positions).max() <= ROBOT.limits.position + 1e-9
-    assert np.abs(velocities).max() <= ROBOT.limits.velocity + 1e-9
+    assert_inside_the_joint_limits(trajectories)
 
     # A second run from the tuned gait, stopped by an e-stop after its first trial.
     assert ros_node.call(Trigger, '/gait_tuner/reset', Trigger.Request()).success
@@ -135,3 +154,40 @@ def test_the_tuner_lowers_the_power_at_the_speed_and_stops_on_an_estop(launch_no
     answer = ros_node.call(GetParameters, '/gait_node/get_parameters', GetParameters.Request(
         names=['alpha', 'beta', 'gamma', 'omega']))
     assert [v.double_value for v in answer.values] == pytest.approx(best_gait, abs=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600 + 90 * HIL_TRIALS)
+def test_the_same_tuner_through_the_can_bridge_and_the_hil_emulator(launch_node, ros_node):
+    """bridge_loopback (bridge_node and module_emulator on a virtual CAN bus, the
+    emulator's body the simulated snake on paper_efficient, its base_link on /odom as a
+    lab's motion capture would give it), gait_node, energy_monitor and gait_tuner, all
+    on the wall clock: the tuner reaches the gait node through its parameters and
+    measures through the bridge's joint states, as on the robot. On the wall clock (a
+    robot's) the tuner used to wait for ever: it compared the monitor's window start,
+    counted from the monitor's first message, with the gait node's status stamps."""
+    launch_node('snake_hw_bridge', 'bridge_loopback', params={
+        'body_model': 'dynamics', 'surface': 'paper_efficient', 'publish_odom': True,
+        'feedback_timeout_cycles': 200, 'status_timeout_s': 5.0, 'watchdog_timeout_s': 2.0})
+    launch_node('snake_gait', 'gait_node', params={**START, 'horizon_s': 0.5,
+                                                    'horizon_points': 26})
+    launch_node('snake_energy', 'energy_monitor', params={'window_s': 12.0})
+    tuner = launch_node('snake_gait', 'gait_tuner', params={'target_speed': 0.05,
+                                                            'trials': HIL_TRIALS})
+    trajectories = ros_node.collect(JointTrajectory, interface.TRAJECTORY_TOPIC, 50)
+    histories = ros_node.collect(Float64MultiArray, interface.TUNER_HISTORY_TOPIC, 10)
+    statuses = watch_statuses(ros_node)
+    column, _ = run_tuner(ros_node, tuner, statuses, histories, HIL_TRIALS)
+    best = float(tuner_status(statuses)['best_cost'])
+    print(f'tuner through the CAN bridge (HIL), {HIL_TRIALS} trials: cost per trial '
+          f'{np.round(column["cost"], 4).tolist()} W, speed '
+          f'{np.round(column["speed"], 4).tolist()} m/s; best {best:.5f} W '
+          f'({best / OPTIMUM_POWER - 1:+.1%} of study optimize --speed 0.05); best gait '
+          f'{[tuner_status(statuses)[f"best_{k}"] for k in ("alpha", "beta", "omega")]}')
+    assert np.all(np.isfinite(column['power_in']) & (column['power_in'] > 0))
+    # The first trial is a perturbation of the start gait, which reaches 0.05 m/s.
+    assert np.all(np.abs(column['speed'] - 0.05) < 0.05), column['speed']
+    assert best == pytest.approx(column['cost'].min())
+    if HIL_TRIALS >= 40:
+        assert best == pytest.approx(OPTIMUM_POWER, rel=0.10)
+    assert_inside_the_joint_limits(trajectories)

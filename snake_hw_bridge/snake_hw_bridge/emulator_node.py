@@ -7,12 +7,17 @@ and publishes each module's state on ``/diagnostics`` as
 ``module_emulator: module <n>``. Faults are injected by parameter, also at run time.
 ``body_model`` chooses what the joints are: per-module servos (default) or the
 joints of one simulated snake (``dynamics``, hardware-in-the-loop: a body plug-in
-that snake_sim registers; the bridge package never imports the simulator).
+that snake_sim registers; the bridge package never imports the simulator). With
+``publish_odom`` such a body's base_link pose goes to ``/odom``, as a lab's motion
+capture would publish it on the robot, so the energy monitor measures speed and cost
+of transport through the CAN bridge as it does on the simulator.
 """
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 
+from snake_description import conversions as snake_conversions
 from snake_description import interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
@@ -63,6 +68,12 @@ EMULATOR_PARAMETERS = [
     ParameterSpec('physics_rate_hz', DEFAULT_PHYSICS_RATE_HZ,
                   'Hz, dynamics body: fixed physics steps per second', read_only=True,
                   minimum=PHYSICS_RATE_RANGE_HZ[0], maximum=PHYSICS_RATE_RANGE_HZ[1]),
+    ParameterSpec('publish_odom', False,
+                  'a body that moves the robot (dynamics): publish its base_link pose and '
+                  'velocity on /odom (nav_msgs/Odometry, REP-105), what a lab\'s motion '
+                  'capture would give; refused with the servo body', read_only=True),
+    ParameterSpec('odom_rate_hz', 50.0, 'Hz (node clock), /odom rate with publish_odom',
+                  read_only=True, minimum=1.0, maximum=1000.0),
     ParameterSpec('diagnostics_period_s', 0.5, 's between /diagnostics messages',
                   read_only=True, minimum=0.05, maximum=60.0),
     # The firmware's figures; a slow test machine (the vcan VM's emulated CPU) lengthens
@@ -110,6 +121,12 @@ class EmulatorNode(CoreNode):
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
         self.create_timer(values['tick_period_s'], self._on_tick)
+        if values['publish_odom']:
+            if self.core.base_motion() is None:
+                raise ValueError(f'publish_odom: the {values["body_model"]} body does not move '
+                                 f'the robot (body_model dynamics does)')
+            self._odom_pub = self.create_publisher(Odometry, interface.ODOM_TOPIC, 10)
+            self.create_timer(1.0 / values['odom_rate_hz'], self._publish_odom)
         self.create_timer(values['diagnostics_period_s'], self._publish_diagnostics)
         self.get_logger().info(
             f'module_emulator: {len(self.core.node_ids)} modules (nodes '
@@ -131,6 +148,11 @@ class EmulatorNode(CoreNode):
     def _on_tick(self) -> None:
         self.core.tick()
         self.log_core_events()
+
+    def _publish_odom(self) -> None:
+        pose, velocity = self.core.base_motion()
+        self._odom_pub.publish(snake_conversions.planar_odometry(
+            pose, velocity, self.get_clock().now().to_msg()))
 
     def _publish_diagnostics(self) -> None:
         self._diagnostics_pub.publish(conversions.diagnostics_msg(

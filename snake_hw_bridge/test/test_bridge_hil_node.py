@@ -7,12 +7,15 @@ import math
 import signal
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from snake_description import interface
 from snake_description.description import load_description
+from snake_energy.energy_monitor_node import DIAGNOSTIC_NAME as MONITOR_STATUS
 
 DESCRIPTION = load_description()
 
@@ -20,7 +23,8 @@ DESCRIPTION = load_description()
 @pytest.mark.parametrize('params, reason', [
     ({'body_model': 'rigid'}, 'body_model must be one of servo, dynamics'),
     ({'body_model': 'dynamics', 'surface': 'ice'}, 'ice'),
-], ids=['model', 'surface'])
+    ({'publish_odom': True}, 'the servo body does not move the robot'),
+], ids=['model', 'surface', 'odom'])
 def test_bad_body_configuration_exits_with_the_reason(launch_node, params, reason):
     process = launch_node('snake_hw_bridge', 'module_emulator',
                           params={'interface': 'virtual', **params})
@@ -58,3 +62,43 @@ def test_loopback_stack_with_the_dynamics_body_follows_a_trajectory(launch_node,
     assert all(math.isfinite(e) and abs(e) <= DESCRIPTION.limits.torque for e in last.effort)
     assert stack.stop(signal.SIGINT) == 0
     assert 'Traceback' not in stack.output()
+
+
+# The paper's gait at the omega for 0.05 m/s on paper_efficient (servo-mode simulator).
+GAIT = {'alpha': 0.7, 'beta': 0.8, 'gamma': 0.0, 'omega': 1.856}
+SIM_SPEED = 0.0500       # m/s, the same gait on the simulator (snake_gait's tuner test)
+
+
+@pytest.mark.slow
+def test_the_energy_monitor_measures_speed_through_the_can_bridge_on_the_hil_odometry(
+        launch_node, ros_node):
+    statuses = {}
+    ros_node.create_subscription(
+        DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
+        lambda msg: statuses.update({s.name: {kv.key: kv.value for kv in s.values}
+                                     for s in msg.status}), 50)
+    odometry = ros_node.collect(Odometry, interface.ODOM_TOPIC, qos=10)
+    stack = launch_node('snake_hw_bridge', 'bridge_loopback', params={
+        'body_model': 'dynamics', 'surface': 'paper_efficient', 'publish_odom': True,
+        'feedback_timeout_cycles': 200, 'status_timeout_s': 5.0, 'watchdog_timeout_s': 2.0})
+    launch_node('snake_gait', 'gait_node', params={**GAIT, 'horizon_s': 0.5,
+                                                    'horizon_points': 26})
+    launch_node('snake_energy', 'energy_monitor', params={'window_s': 12.0})
+
+    def measured():
+        monitor = statuses.get(MONITOR_STATUS, {})
+        # A window that starts after the gait's ramp (2 s) and the first period.
+        return float(monitor.get('window_start_s', 'nan')) > 6.0 and \
+            math.isfinite(float(monitor.get('speed', 'nan')))
+    assert ros_node.spin_until(measured, 180.0), (statuses.get(MONITOR_STATUS), stack.output())
+    first = odometry[0]
+    assert (first.header.frame_id, first.child_frame_id) == (interface.ODOM_FRAME,
+                                                             interface.BASE_FRAME)
+    speed = float(statuses[MONITOR_STATUS]['speed'])
+    # The bridge's 100 Hz setpoints, linear between the gait's points, against the
+    # simulator's 1 kHz Hermite reference: the same snake within a few per cent.
+    assert speed == pytest.approx(SIM_SPEED, rel=0.05), statuses[MONITOR_STATUS]
+    assert float(statuses[MONITOR_STATUS]['power_in']) > 0
+    print(f'HIL through the CAN bridge: {speed:.5f} m/s, P_in '
+          f'{float(statuses[MONITOR_STATUS]["power_in"]):.4f} W (simulator: {SIM_SPEED} m/s)')
+    assert stack.stop(signal.SIGINT) == 0

@@ -7,11 +7,8 @@ timeline are float seconds since reset; a message stamp is
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -20,7 +17,12 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from snake_description import interface
-from snake_description.conversions import duration_to_seconds, status_to_diagnostics
+from snake_description.conversions import (
+    duration_to_seconds,
+    planar_odometry,
+    status_to_diagnostics,
+    yaw_quaternion,
+)
 
 from .core.stepper import SnakeState
 
@@ -91,22 +93,7 @@ def odometry(state: SnakeState, stamp: Time) -> Odometry:
     do from a motion-capture pose of the base link on the robot. The twist is that
     frame's, expressed in the child frame (nav_msgs/Odometry): m/s and rad/s.
     """
-    msg = Odometry(header=_header(stamp, interface.ODOM_FRAME),
-                   child_frame_id=interface.BASE_FRAME)
-    x, y, yaw = (float(v) for v in state.base_pose)
-    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-    msg.pose.pose.orientation = yaw_quaternion(yaw)
-    c, s = math.cos(yaw), math.sin(yaw)
-    vx, vy, yaw_rate = (float(v) for v in state.base_velocity)
-    msg.twist.twist.linear.x = c * vx + s * vy
-    msg.twist.twist.linear.y = -s * vx + c * vy
-    msg.twist.twist.angular.z = yaw_rate
-    return msg
-
-
-def yaw_quaternion(yaw: float) -> Quaternion:
-    """Rotation by ``yaw`` rad about z (hand-written: tf_transformations is not on PyPI)."""
-    return Quaternion(z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+    return planar_odometry(state.base_pose, state.base_velocity, stamp)
 
 
 def body_markers(state: SnakeState, link_length: float, link_width: float,

@@ -91,6 +91,12 @@ class DynamicsBody(JointBody):
         self.steps += steps
         self._read_state()
 
+    def base_motion(self):
+        """The simulated snake's ``base_link`` pose and velocity in ``odom`` (REP-105)."""
+        state = self.stepper.state
+        return (tuple(float(v) for v in state.base_pose),
+                tuple(float(v) for v in state.base_velocity))
+
     def _read_state(self) -> None:
         state = self.stepper.state
         self.q, self.dq, self.tau = state.joint_positions, state.joint_velocities, state.joint_efforts

@@ -192,6 +192,11 @@ class EmulatorCore(ClosedOnExit):
              **kwargs) -> EmulatorCore:
         return cls(open_bus(config), description, faults, **kwargs)
 
+    def base_motion(self):
+        """The body's ``base_link`` pose and velocity (see JointBody.base_motion), or None."""
+        with self._lock:
+            return self.servos.base_motion()
+
     @property
     def last_heartbeat_s(self) -> float:
         """s (the emulator's clock) when the last host heartbeat arrived, -inf before."""

@@ -109,6 +109,12 @@ class JointBody(abc.ABC):
     def advance(self, dt: float) -> None:
         """Integrate ``dt`` seconds with the current references and drive modes."""
 
+    def base_motion(self) -> tuple[tuple[float, float, float], tuple[float, float, float]] | None:
+        """((x m, y m, yaw rad), (vx m/s, vy m/s, yaw rate rad/s)) of the robot's
+        ``base_link`` in ``odom`` (REP-105), for a body that moves the whole robot
+        (what a lab's motion capture would measure); None for one that does not."""
+        return None
+
     def _aged_reference(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """Age the references by ``h`` s: the interpolated (rad, rad/s) at the new age."""
         self.ref_age += h
