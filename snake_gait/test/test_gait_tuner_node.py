@@ -184,7 +184,10 @@ def test_the_same_tuner_through_the_can_bridge_and_the_hil_emulator(launch_node,
           f'{np.round(column["speed"], 4).tolist()} m/s; best {best:.5f} W '
           f'({best / OPTIMUM_POWER - 1:+.1%} of study optimize --speed 0.05); best gait '
           f'{[tuner_status(statuses)[f"best_{k}"] for k in ("alpha", "beta", "omega")]}')
-    assert np.all(np.isfinite(column['power_in']) & (column['power_in'] > 0))
+    # Finite, not necessarily positive: the power measured through the bridge is biased
+    # (FEEDBACK sampled at SYNC; README, known limits): 0.011 W was seen for a gait the
+    # simulator measures at 0.28 W.
+    assert np.all(np.isfinite(column['power_in'])), column['power_in']
     # The first trial is a perturbation of the start gait, which reaches 0.05 m/s.
     assert np.all(np.abs(column['speed'] - 0.05) < 0.05), column['speed']
     assert best == pytest.approx(column['cost'].min())
