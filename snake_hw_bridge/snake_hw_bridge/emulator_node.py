@@ -113,6 +113,9 @@ class EmulatorNode(CoreNode):
                          load_damping=values['load_damping'],
                          servo_substep_s=values['servo_substep_s'],
                          physics_rate_hz=values['physics_rate_hz'])
+        if values['publish_odom'] and body.base_motion() is None:    # before the bus opens
+            raise ValueError(f'publish_odom: the {values["body_model"]} body does not move '
+                             f'the robot (body_model dynamics does)')
         self.core = EmulatorCore.open(self.config, self.description, faults, body=body,
                                       watchdog_timeout_s=values['watchdog_timeout_s'],
                                       status_period_s=values['status_period_s'])
@@ -122,9 +125,6 @@ class EmulatorNode(CoreNode):
             DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
         self.create_timer(values['tick_period_s'], self._on_tick)
         if values['publish_odom']:
-            if self.core.base_motion() is None:
-                raise ValueError(f'publish_odom: the {values["body_model"]} body does not move '
-                                 f'the robot (body_model dynamics does)')
             self._odom_pub = self.create_publisher(Odometry, interface.ODOM_TOPIC, 10)
             self.create_timer(1.0 / values['odom_rate_hz'], self._publish_odom)
         self.create_timer(values['diagnostics_period_s'], self._publish_diagnostics)

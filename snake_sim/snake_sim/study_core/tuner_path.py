@@ -11,6 +11,7 @@ picture shows where the measured run went on the model's landscape.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
@@ -30,11 +31,14 @@ class PowerMap:
     speed: float
     omega: float
 
+    @functools.cached_property
+    def _interpolate(self) -> RegularGridInterpolator:
+        return RegularGridInterpolator((self.alphas, self.betas), self.power,
+                                       bounds_error=False, fill_value=np.nan)
+
     def at(self, alpha: float, beta: float) -> float:
         """W at (alpha, beta), linear between grid points (NaN outside the grid)."""
-        interpolate = RegularGridInterpolator((self.alphas, self.betas), self.power,
-                                              bounds_error=False, fill_value=np.nan)
-        return float(interpolate([[alpha, beta]])[0])
+        return float(self._interpolate([[alpha, beta]])[0])
 
     @property
     def least(self) -> tuple[float, float, float]:
