@@ -1,26 +1,31 @@
-"""HIL power probe: the body's mean power against the mean over the bridge's FEEDBACK samples.
+"""HIL power probe: the body's own input work against what the joint states give.
 
 The hardware-in-the-loop body (snake_sim's dynamics plug-in, paper_efficient, 1 kHz
 physics) behind the module emulator, the bridge core in front of it, on python-can's
 virtual bus in this process, fed the paper's efficient shape at omega 1.856 rad/s
-(0.05 m/s on the simulator). Prints the mean of sum(tau*dq) over the last
-``--periods`` whole gait periods at every physics step (what the body takes) and over the joint
-states the bridge reports once per loop (what the energy monitor averages on the
-robot), and their ratio. The README's known limit on power through the bridge quotes
-its runs.
+(0.05 m/s on the simulator). Over the last ``--periods`` whole gait periods it prints
+the body's mean power (its work at every physics step over its time) and, from the
+bridge's joint states (one per SYNC, ``BridgeCore.joint_states_since``), the energy
+figures' rule (mean torque times displacement per interval,
+``snake_energy.core.figures.interval_work``) and the plain mean of tau*dq over the
+samples, with their ratios to the body. ``--load N`` runs N busy processes beside it
+(a loaded robot computer: late SYNCs, loops catching up). The README's section on
+power through the bridge quotes its runs.
 
-Usage: ``python benchmarks/probe_hil_power.py [--seconds S] [--periods N]``.
+Usage: ``python benchmarks/probe_hil_power.py [--seconds S] [--periods N] [--load N]``.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import importlib.util
+import multiprocessing
 import time
 from pathlib import Path
 
 import numpy as np
 
+from snake_energy.core.figures import interval_work
 from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator, stream_first_points
 from snake_sim.emulator_body import dynamics_body
 
@@ -37,24 +42,27 @@ def _suite():
     return module
 
 
+def _busy(seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pass
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--seconds', type=float, default=25.0, help='s of gait run')
     parser.add_argument('--periods', type=int, default=3, help='whole periods averaged at the end')
+    parser.add_argument('--load', type=int, default=0, help='busy processes beside the rig')
     args = parser.parse_args()
     window_s = args.periods * 2.0 * np.pi / OMEGA
     suite = _suite()
     body = dynamics_body(suite.DESCRIPTION, surface='paper_efficient', physics_rate_hz=1000.0)
-    step_power = []
-    step = body.stepper.step
-
-    def step_and_record(q, dq):
-        step(q, dq)
-        state = body.stepper.state
-        step_power.append(float(np.dot(state.joint_efforts, state.joint_velocities)))
-    body.stepper.step = step_and_record
     settings = dataclasses.replace(suite.STREAMING, command_timeout_s=60.0,
                                    disable_timeout_s=120.0, feedback_timeout_cycles=200)
+    hogs = [multiprocessing.Process(target=_busy, args=(args.seconds + 20.0,), daemon=True)
+            for _ in range(args.load)]
+    for hog in hogs:
+        hog.start()
     with suite.ScaledRig(suite.virtual_config(), suite.DESCRIPTION, settings, None,
                          watchdog_timeout_s=2.0, body=body) as rig:
         suite.reporting(rig)
@@ -66,20 +74,33 @@ def main() -> None:
         times, q, dq = stream_first_points(gait, args.seconds + 5.0, 100)
         start = time.monotonic()
         rig.bridge.set_trajectory(suite.NAMES, times, q, dq, start, start)
-        sampled = []      # (s, W) of the bridge's joint state, once per loop
+        states = []          # the bridge's joint states, one per SYNC answered
+        body_work = []       # (s, J, s): monotonic time, the body's work and time
 
         def sample() -> bool:
-            state = rig.bridge.joint_state()
-            now = time.monotonic() - start
-            sampled.append((now, float(np.dot(state.efforts, state.velocities))))
-            return now > args.seconds
+            since = states[-1].stamp_s if states else -np.inf
+            states.extend(rig.bridge.joint_states_since(since))
+            now = time.monotonic()
+            body_work.append((now, body.work_j, body.time_s))
+            return now - start > args.seconds
         rig.run_until(sample, args.seconds + 15.0)
-    body_mean = float(np.mean(step_power[-int(round(window_s * 1000.0)):]))   # 1 kHz steps
-    reported = [p for t, p in sampled if t > sampled[-1][0] - window_s]
-    feedback_mean = float(np.mean(reported))
-    print(f'last {args.periods} periods ({window_s:.2f} s): body {body_mean:.4f} W at every physics step; '
-          f'bridge joint states {feedback_mean:.4f} W ({len(reported)} samples); '
-          f'ratio {feedback_mean / body_mean:.3f}')
+    for hog in hogs:
+        hog.terminate()
+    t = np.array([s.stamp_s for s in states])
+    kept = t > t[-1] - window_s
+    t, positions = t[kept], np.array([s.positions for s in states])[kept]
+    velocities = np.array([s.velocities for s in states])[kept]
+    efforts = np.array([s.efforts for s in states])[kept]
+    work, _ = interval_work(t, positions, efforts, t[0], t[-1])
+    rule = float(work.sum()) / (t[-1] - t[0])
+    plain = float(np.mean(np.sum(velocities * efforts, axis=1)))
+    marks = np.array(body_work)
+    first = int(np.searchsorted(marks[:, 0], marks[-1, 0] - window_s))
+    truth = (marks[-1, 1] - marks[first, 1]) / (marks[-1, 2] - marks[first, 2])
+    print(f'last {args.periods} periods ({window_s:.2f} s), {args.load} busy processes: '
+          f'body {truth:.4f} W; joint states ({len(t)}, one per SYNC): work rule {rule:.4f} W '
+          f'(ratio {rule / truth:.3f}), plain mean of tau*dq {plain:.4f} W '
+          f'(ratio {plain / truth:.3f})')
 
 
 if __name__ == '__main__':

@@ -3,11 +3,14 @@
 The dynamics core (snake_sim's SnakeStepper, servo mode, 1 kHz) crawls the
 paper's efficient gait from rest; its per-step ``power_in`` is the exact
 reference. The monitor sees only what a robot publishes: joint states (and
-odometry) at 100 Hz. Tolerances: 1e-4 relative for the 100 Hz trapezoid mean
-against the 1 kHz per-step mean (the summed serpenoid power is smooth: peak
-within 10 % of the mean); 1 % against the energy balance P_L + dK_E/T, which
+odometry) at 100 Hz, as sim_node publishes them: positions at the instant, velocities
+and efforts averaged over the 10 steps since the previous message. Tolerances: 2e-3
+relative for the 100 Hz work rule (mean effort times displacement per interval)
+against the 1 kHz per-step mean (0.08 % measured); 1 % against the energy balance P_L + dK_E/T, which
 the fixed-step integrator closes to ~0.2 %.
 """
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -40,7 +43,9 @@ def crawl():
         state = stepper.state
         exact[k] = (state.t, state.power_in, state.power_loss, state.kinetic_energy)
         if (k + 1) % PUBLISH_EVERY == 0:
-            published.append(state)
+            velocities, efforts = stepper.interval_means.take()
+            published.append(dataclasses.replace(state, joint_velocities=velocities,
+                                                 joint_efforts=efforts))
     return exact, published
 
 
@@ -63,15 +68,17 @@ def exact_means(exact, start, end):
 @pytest.mark.slow
 def test_figures_from_joint_states_match_the_dynamics_core(crawl):
     exact, states = crawl
-    t, _, dq, tau, com, heading = arrays(states)
+    t, q, dq, tau, com, heading = arrays(states)
     fig = energy_figures(t, dq, tau, period_s=PERIOD, com_t=t, com_xy=com, com_heading=heading,
-                         total_mass=ROBOT.total_mass, c_t=ROBOT.surface().c_t)
+                         total_mass=ROBOT.total_mass, c_t=ROBOT.surface().c_t, joint_positions=q)
     assert fig.periods_averaged == 2 and fig.window_start_s == pytest.approx(t[0] + 2 * PERIOD)
     power_in, power_loss, d_kinetic = exact_means(exact, fig.window_start_s, fig.window_end_s)
-    assert fig.power_in == pytest.approx(power_in, rel=1e-4)
+    # Mean effort times displacement misses the covariance of effort and velocity within
+    # an interval (0.08 % here).
+    assert fig.power_in == pytest.approx(power_in, rel=2e-3)
     assert fig.power_in == pytest.approx(power_loss + d_kinetic, rel=1e-2)
     assert fig.work_positive + fig.work_negative == pytest.approx(power_in * fig.duration_s,
-                                                                  rel=1e-4)
+                                                                  rel=2e-3)
     displacement = np.hypot(*(com[-1] - com[np.searchsorted(t, 2 * PERIOD - 1e-9)]))
     assert fig.speed == pytest.approx(displacement / (t[-1] - 2 * PERIOD), rel=2e-2)
     assert fig.speed > 0.05   # it crawls
@@ -143,7 +150,7 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
     # from the COM the simulator computed as much as from /odom's base_link pose.
     offline = energy_figures(t, dq, tau, period_s=period, skip_periods=0, com_t=t, com_xy=com,
                              com_heading=heading, total_mass=ROBOT.total_mass,
-                             c_t=ROBOT.surface().c_t, gravity=ROBOT.gravity)
+                             c_t=ROBOT.surface().c_t, gravity=ROBOT.gravity, joint_positions=q)
     assert power_in_msgs[-1].data == pytest.approx(offline.power_in, rel=1e-9)
     for key in COMPARED:
         assert figure_msgs[key][-1].data == pytest.approx(getattr(offline, key), rel=1e-6, abs=1e-9), key
@@ -152,4 +159,4 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
     power_in, _, _ = exact_means(exact, offline.window_start_s, offline.window_end_s)
     assert power_in_msgs[-1].data == pytest.approx(power_in, rel=1e-3)
     assert float(values['energy_total']) == pytest.approx(
-        np.trapezoid((dq * tau).sum(axis=1), t), rel=1e-5)
+        np.sum(tau[1:] * np.diff(q, axis=0)), rel=1e-5)      # effort times displacement

@@ -32,6 +32,7 @@ TRIALS = int(os.environ.get('TUNER_TRIALS', '6'))
 HIL_TRIALS = int(os.environ.get('HIL_TUNER_TRIALS', '2'))
 START = {'alpha': 0.7, 'beta': 0.8, 'gamma': 0.0, 'omega': 1.856}   # 0.05 m/s, 0.32 W
 OPTIMUM_POWER = 0.025551        # W, study optimize --speed 0.05 (servo mode, this model)
+SIM_FIRST_TRIAL_COST = 0.2771   # W at 0.05 m/s, the tuner's first trial on the sim stack
 SIM_TIME = {'use_sim_time': True}
 
 
@@ -184,10 +185,11 @@ def test_the_same_tuner_through_the_can_bridge_and_the_hil_emulator(launch_node,
           f'{np.round(column["speed"], 4).tolist()} m/s; best {best:.5f} W '
           f'({best / OPTIMUM_POWER - 1:+.1%} of study optimize --speed 0.05); best gait '
           f'{[tuner_status(statuses)[f"best_{k}"] for k in ("alpha", "beta", "omega")]}')
-    # Finite, not necessarily positive: the power measured through the bridge is biased
-    # (FEEDBACK sampled at SYNC; README, known limits): 0.011 W was seen for a gait the
-    # simulator measures at 0.28 W.
-    assert np.all(np.isfinite(column['power_in'])), column['power_in']
+    # The first trial (a fixed perturbation of the start gait) costs 0.2771 W on the
+    # simulator (the sim-stack test above). Through the bridge it measured 0.011 W, and
+    # negative in loaded runs, while FEEDBACK carried the torque at the SYNC instant
+    # (README, power through the CAN bridge).
+    assert column['cost'][0] == pytest.approx(SIM_FIRST_TRIAL_COST, rel=0.10), column['cost']
     # The first trial is a perturbation of the start gait, which reaches 0.05 m/s.
     assert np.all(np.abs(column['speed'] - 0.05) < 0.05), column['speed']
     assert best == pytest.approx(column['cost'].min())

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -68,6 +69,7 @@ class BridgeNode(CoreNode):
 
         self._joint_states_pub = self.create_publisher(
             JointState, interface.JOINT_STATES_TOPIC, qos_profile_sensor_data)
+        self._joint_state_s = -math.inf     # stamp of the last joint state published
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
         # Raw: the bytes are taken as they are; the point count is checked before anything
@@ -114,8 +116,11 @@ class BridgeNode(CoreNode):
     def _on_control(self) -> None:
         now = self.now_s()
         if self.core.step(now):
-            self._joint_states_pub.publish(conversions.joint_state_msg(
-                self.core.joint_state(), self.core.joint_names, now))
+            # One message per SYNC answered, stamped with it (when the modules sampled).
+            for sample in self.core.joint_states_since(self._joint_state_s):
+                self._joint_state_s = sample.stamp_s
+                self._joint_states_pub.publish(conversions.joint_state_msg(
+                    sample, self.core.joint_names, sample.stamp_s))
         self._log_rejections()     # those prepared on the intake thread
         self.log_core_events()
 

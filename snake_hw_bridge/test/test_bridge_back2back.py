@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import math
 import time
 
 import can
@@ -25,6 +26,7 @@ import numpy as np
 import pytest
 
 from snake_description.description import load_description
+from snake_energy.core.figures import interval_work
 from snake_gait.core import PAPER_EFFICIENT_GAIT, GaitGenerator, stream_first_points
 from snake_hw_bridge.core import protocol as proto
 from snake_hw_bridge.core.bridge import BridgeSettings, BridgeState
@@ -284,16 +286,20 @@ class BridgeBackToBack:
             previous, previous_s = q_sent, t
         assert np.ptp(np.array([q for q, _ in sent]), axis=0).max() > 0.2   # it moved
 
-        # Joint states are the FEEDBACK frames the bridge read last, and follow the setpoints.
+        # A joint state is the FEEDBACK frames answering one SYNC (the newest all answered).
         feedback = {}
         for name, signals in decoded(frames, 'FEEDBACK_'):
             feedback[(int(name.split('_')[1]), signals['SYNC_ECHO'])] = signals
         state = rig.bridge.joint_state()
-        for k, module in enumerate(rig.bridge.modules[:N_JOINTS]):
-            frame = feedback[(module.node_id, module.feedback.sync_echo)]
-            assert state.positions[k] == pytest.approx(frame['POSITION'], abs=1e-9)
-            assert state.velocities[k] == pytest.approx(frame['VELOCITY'], abs=1e-9)
-            assert state.efforts[k] == pytest.approx(frame['TORQUE'], abs=1e-9)
+        modules = rig.bridge.modules[:N_JOINTS]
+
+        def answers(echo):
+            return all((m.node_id, echo) in feedback and
+                       (state.positions[k], state.velocities[k], state.efforts[k]) ==
+                       pytest.approx(tuple(feedback[(m.node_id, echo)][key] for key in
+                                           ('POSITION', 'VELOCITY', 'TORQUE')), abs=1e-9)
+                       for k, m in enumerate(modules))
+        assert any(answers(echo) for echo in range(256)), state
         assert np.all(np.abs(state.efforts) <= DESCRIPTION.limits.torque)
         torques = [signals['TORQUE'] for _, signals in decoded(frames, 'FEEDBACK_')]
         if rig.time_scale == 1.0:
@@ -311,6 +317,44 @@ class BridgeBackToBack:
         error = np.median(np.abs(measured - commanded))
         assert error < 0.02 * motion, (error, motion)
         assert np.corrcoef(measured.ravel(), commanded.ravel())[0, 1] > 0.98
+
+    def test_one_joint_state_per_sync_whose_work_is_the_bodys(self, make_rig):
+        # The energy monitor's rule (mean torque times displacement per interval, the
+        # DBC's FEEDBACK semantics) over the bridge's joint states, one per SYNC,
+        # against the emulated servos' own work over the same cycles.
+        rig = reporting(make_rig(STREAMING))
+        times, q, dq = ramped_gait(duration_s=rig.scaled(3.0))
+        start = time.monotonic()
+        rig.bridge.set_trajectory(NAMES, times, q, dq, start, start)
+        servos = rig.emulator.servos
+
+        states = []
+
+        def taken_for_cycles(first):
+            def done():      # taken every cycle, as the node publishes them
+                since = states[-1].stamp_s if states else -math.inf
+                states.extend(rig.bridge.joint_states_since(since))
+                return len(rig.cycle_times) - first >= 100
+            return done
+        assert rig.run_until(taken_for_cycles(len(rig.cycle_times)), WAIT_S)   # past the ramp
+        del states[:-1]
+        syncs, work, body_time = rig.bridge.last_sync, servos.work_j, servos.time_s
+        assert rig.run_until(taken_for_cycles(len(rig.cycle_times)), WAIT_S)
+        states = states[1:]
+        work, body_time = servos.work_j - work, servos.time_s - body_time
+        stamps = np.array([s.stamp_s for s in states])
+        assert np.all(np.diff(stamps) > 0)
+        # every SYNC since, bar the last few not yet answered by all (RECENT_FEEDBACK)
+        assert 0 <= (rig.bridge.last_sync - syncs) % 256 - len(states) <= 4, len(states)
+        joint_work, _ = interval_work(stamps, np.array([s.positions for s in states]),
+                                      np.array([s.efforts for s in states]),
+                                      stamps[0], stamps[-1])
+        assert work > 0.05 * body_time       # the load takes power
+        if rig.time_scale == 1.0:
+            # (A period stretched for the VM holds a whole servo response per interval:
+            # the product of interval means is no longer the mean of the product.)
+            assert joint_work.sum() / (stamps[-1] - stamps[0]) == \
+                pytest.approx(work / body_time, rel=0.05)
 
     def test_all_modules_report_and_diagnostics_are_ok(self, make_rig):
         rig = reporting(make_rig(PATIENT))

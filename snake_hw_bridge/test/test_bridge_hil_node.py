@@ -73,10 +73,16 @@ SIM_SPEED = 0.0500       # m/s, the same gait on the simulator (snake_gait's tun
 def test_the_energy_monitor_measures_speed_through_the_can_bridge_on_the_hil_odometry(
         launch_node, ros_node):
     statuses = {}
-    ros_node.create_subscription(
-        DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
-        lambda msg: statuses.update({s.name: {kv.key: kv.value for kv in s.values}
-                                     for s in msg.status}), 50)
+    body = []     # (stamp s, J, s): the emulator's account of the body's input work
+
+    def on_diagnostics(msg):
+        statuses.update({s.name: {kv.key: kv.value for kv in s.values} for s in msg.status})
+        for values in statuses.values():
+            if 'body_work_j' in values and msg.header.stamp.sec:
+                body.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+                             float(values['body_work_j']), float(values['body_time_s'])))
+    ros_node.create_subscription(DiagnosticArray, interface.DIAGNOSTICS_TOPIC,
+                                 on_diagnostics, 50)
     odometry = ros_node.collect(Odometry, interface.ODOM_TOPIC, qos=10)
     stack = launch_node('snake_hw_bridge', 'bridge_loopback', params={
         'body_model': 'dynamics', 'surface': 'paper_efficient', 'publish_odom': True,
@@ -98,8 +104,17 @@ def test_the_energy_monitor_measures_speed_through_the_can_bridge_on_the_hil_odo
     # The bridge's 100 Hz setpoints, linear between the gait's points, against the
     # simulator's 1 kHz Hermite reference: the same snake within a few per cent.
     assert speed == pytest.approx(SIM_SPEED, rel=0.05), statuses[MONITOR_STATUS]
-    # Finite; its value is biased through the bridge (README, known limits).
-    assert math.isfinite(float(statuses[MONITOR_STATUS]['power_in']))
-    print(f'HIL through the CAN bridge: {speed:.5f} m/s, P_in '
-          f'{float(statuses[MONITOR_STATUS]["power_in"]):.4f} W (simulator: {SIM_SPEED} m/s)')
+    # The power the monitor measures from the joint states against the body's own
+    # account over the same window (its diagnostics every 0.5 s bracket the window):
+    # the modules' interval means, one joint state per SYNC, effort times displacement.
+    monitor = statuses[MONITOR_STATUS]
+    start = float(monitor['window_start_stamp_s'])
+    end = start + float(monitor['duration_s'])
+    spans = [b for b in body if start <= b[0] <= end]
+    assert len(spans) >= 2, (body, start, end)
+    truth = (spans[-1][1] - spans[0][1]) / (spans[-1][2] - spans[0][2])
+    power_in = float(monitor['power_in'])
+    print(f'HIL through the CAN bridge: {speed:.5f} m/s (simulator: {SIM_SPEED} m/s), '
+          f'P_in {power_in:.4f} W, the body {truth:.4f} W')
+    assert power_in == pytest.approx(truth, rel=0.05)
     assert stack.stop(signal.SIGINT) == 0

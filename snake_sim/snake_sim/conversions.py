@@ -76,12 +76,16 @@ def trajectory_arrays(msg: JointTrajectory):
     return list(msg.joint_names), times, positions, velocities
 
 
-def joint_state(state: SnakeState, joint_names, stamp: Time) -> JointState:
-    """Joint angles rad, velocities rad/s and servo torques N*m, tail to head."""
+def joint_state(state: SnakeState, joint_names, stamp: Time, interval_means=None) -> JointState:
+    """Joint angles rad, velocities rad/s and servo torques N*m, tail to head.
+
+    interval_means: (velocities, efforts) averaged over the interval since the previous
+    message, published instead of the state's instants (what the robot's modules report,
+    :mod:`snake_description.interval_means`)."""
+    velocity, effort = interval_means or (state.joint_velocities, state.joint_efforts)
     return JointState(header=_header(stamp, ''), name=list(joint_names),
                       position=state.joint_positions.tolist(),
-                      velocity=state.joint_velocities.tolist(),
-                      effort=state.joint_efforts.tolist())
+                      velocity=np.asarray(velocity).tolist(), effort=np.asarray(effort).tolist())
 
 
 def odometry(state: SnakeState, stamp: Time) -> Odometry:

@@ -88,6 +88,8 @@ class DynamicsBody(JointBody):
         for _ in range(steps):
             q_ref, dq_ref = self._aged_reference(self.dt)
             self.stepper.step(np.where(driving, q_ref, self.hold_q), np.where(driving, dq_ref, 0.0))
+            state = self.stepper.state
+            self._integrated(self.dt, state.joint_velocities, state.joint_efforts)
         self.steps += steps
         self._read_state()
 

@@ -14,7 +14,9 @@ the steps that are due (:class:`snake_sim.core.pacing.RealTimePacer`),
 sampling the latest trajectory at every physics step
 (:class:`snake_sim.core.trajectory_buffer.TrajectoryBuffer`), and publishes the
 state every ``physics_rate_hz / publish_rate_hz`` steps, stamped with its
-simulated time. Parameters: :class:`snake_sim.core.sim_settings.SimSettings`.
+simulated time: positions at that instant, velocities and efforts averaged over the
+steps since the previous message, as the robot's modules report them
+(:mod:`snake_description.interval_means`). Parameters: :class:`snake_sim.core.sim_settings.SimSettings`.
 """
 from __future__ import annotations
 
@@ -292,8 +294,8 @@ class SimNode(Node):
         stamp = self.sim_clock.stamp(t)
         if self._clock_pub is not None:
             self._clock_pub.publish(conversions.clock(stamp))
-        self._joint_states_pub.publish(
-            conversions.joint_state(state, self.robot.joint_names, stamp))
+        self._joint_states_pub.publish(conversions.joint_state(
+            state, self.robot.joint_names, stamp, self.stepper.interval_means.take()))
         self._odom_pub.publish(conversions.odometry(state, stamp))
 
     def _publish_markers(self) -> None:

@@ -142,8 +142,9 @@ def bus_record(frames):
 def replay(syncs, steps_per_cycle: int):
     """A standalone SnakeStepper fed the same setpoints the way the firmware applies them
     (docs/hardware_bridge.md): from each SYNC on, the position setpoint moves on with the
-    velocity setpoint for at most INTERPOLATION_HORIZON_S. Per SYNC: (joint positions,
-    velocities, efforts when the SYNC arrived, reference (rad) at the last step before it)."""
+    velocity setpoint for at most INTERPOLATION_HORIZON_S. Per SYNC: (joint positions when
+    the SYNC arrived, velocities and efforts averaged over the steps since the previous
+    one, reference (rad) at the last step before it)."""
     stepper = SnakeStepper(DESCRIPTION, DESCRIPTION.surface(None), dt=DT)
     # The body held the straight pose (zero reference) before the recorded cycles; each
     # step starts from the previous step's reference, so the replay starts from it too.
@@ -156,8 +157,9 @@ def replay(syncs, steps_per_cycle: int):
             age += DT
             reference = q_set + dq_set * min(age, INTERPOLATION_HORIZON_S)
             stepper.step(reference, dq_set if age <= INTERPOLATION_HORIZON_S else np.zeros(N_JOINTS))
-        state = stepper.state
-        out.append((state.joint_positions, state.joint_velocities, state.joint_efforts, reference))
+        # FEEDBACK: the position at the SYNC, velocity and torque over the cycle before it
+        velocities, efforts = stepper.interval_means.take()
+        out.append((stepper.state.joint_positions, velocities, efforts, reference))
         if sent is not None:
             (q_set, dq_set), age = sent, 0.0
     return out

@@ -15,7 +15,12 @@ Averaging window: :func:`snake_energy.core.figures.averaging_window` (skip
 ``skip_periods`` periods, 2 by default as in the dynamics core, then whole
 periods; ``periods_averaged`` 0 marks a window that is not whole periods). Means
 are exact integrals of the piecewise-linear interpolant of the samples over the
-window; positive and negative work clip the interpolated power at the samples.
+window, except for joint power: each joint-state sample's effort is the mean over
+the interval since the previous sample (what the modules' FEEDBACK and the simulator
+report), so with joint positions the work is effort times displacement per interval
+(:func:`snake_energy.core.figures.interval_work`), without them effort times
+velocity over the interval (:func:`~snake_energy.core.figures.interval_integral`);
+positive and negative work clip it per interval.
 """
 from __future__ import annotations
 
@@ -28,7 +33,7 @@ import numpy as np
 
 from snake_description.description import STANDARD_GRAVITY
 from snake_energy.core import figures as fig
-from snake_energy.core.figures import window_integral
+from snake_energy.core.figures import window_integral  # noqa: F401  (this module's API)
 
 NAN = math.nan
 
@@ -144,7 +149,8 @@ def energy_figures(t, joint_velocities, joint_efforts, *, period_s: float | None
     rad (K,) (without it the speed is unsigned and the heading rate NaN).
     total_mass kg; c_t 1/s (the viscous tangential coefficient; tow efficiency is
     defined for viscous friction here); gravity m/s^2 (the description's).
-    joint_positions and joint_reference rad (T, n) on the same times give the
+    joint_positions rad (T, n) on the same times make the joint work effort times
+    displacement per interval (see the module doc); with joint_reference rad they give the
     tracking error; joint_amplitude rad (2*alpha) its percentage.
     """
     t = _as_times('t', t)
@@ -161,12 +167,19 @@ def energy_figures(t, joint_velocities, joint_efforts, *, period_s: float | None
         return EnergyFigures.empty(n_joints)
     q = None if joint_positions is None else _as_signal('joint_positions', joint_positions, len(t))
 
-    grid, joint_power_w = fig.window_samples(t, fig.joint_power(tau, dq), start, end)
-    power = joint_power_w.sum(axis=1)
-    power_in = float(fig.window_mean(grid, power, start, end))
-    power_per_joint = tuple(float(v) for v in fig.window_mean(grid, joint_power_w, start, end))
-    work_positive = float(window_integral(grid, np.maximum(power, 0.0), start, end))
-    work_negative = float(window_integral(grid, np.minimum(power, 0.0), start, end))
+    widths = np.clip(t[1:], start, end) - np.clip(t[:-1], start, end)   # s, inside the window
+    if q is not None:
+        joint_work, interval_work = fig.interval_work(t, q, tau, start, end)
+    else:
+        joint_power_w = fig.joint_power(tau, dq)
+        joint_work = fig.interval_integral(t, joint_power_w, start, end)
+        interval_work = joint_power_w.sum(axis=1)[1:] * widths
+    counted = widths > 0
+    interval_power = interval_work[counted] / widths[counted]   # W, per interval
+    power_in = float(np.sum(joint_work)) / duration
+    power_per_joint = tuple(float(v) / duration for v in joint_work)
+    work_positive = float(np.sum(np.maximum(interval_work, 0.0)))
+    work_negative = float(np.sum(np.minimum(interval_work, 0.0)))
 
     boundaries = fig.window_boundaries(start, period_s, periods, end)
     motion = _locomotion(t, q, boundaries, com_t, com_xy, com_heading, base_t, base_pose,
@@ -192,7 +205,8 @@ def energy_figures(t, joint_velocities, joint_efforts, *, period_s: float | None
 
     return EnergyFigures(
         duration_s=float(duration), periods_averaged=periods, power_in=power_in,
-        power_in_peak=float(power.max()), work_positive=work_positive,
+        power_in_peak=float(interval_power.max()) if len(interval_power) else NAN,
+        work_positive=work_positive,
         work_negative=work_negative, power_per_joint=power_per_joint, speed=speed,
         heading_rate=motion['heading_rate'], cost_of_transport=cost_of_transport,
         tow_efficiency=tow_efficiency, tracking_error_rms=error_rms,
@@ -303,8 +317,8 @@ class RollingEnergyMonitor:
     (REP-105, what /odom carries; the COM and heading follow from the joint
     angles); without it, the odometry is taken as a COM track.
 
-    Cumulative input work since the first sample (J, trapezoid over all
-    samples, never trimmed) is kept in :attr:`work_total`.
+    Cumulative input work since the first sample (J, each sample's effort times the
+    displacement over the interval it ends, never trimmed) is kept in :attr:`work_total`.
     """
 
     def __init__(self, window_s: float, *, period_s: float | None = None,
@@ -351,7 +365,7 @@ class RollingEnergyMonitor:
             raise ValueError(f'q, dq, tau lengths differ: {len(sample[1])}, {len(sample[2])}, '
                              f'{len(sample[3])}')
         if self._joints:
-            last_t, _, last_dq, last_tau = self._joints[-1]
+            last_t, _, last_dq, _ = self._joints[-1]
             if sample[0] < last_t:
                 # A restarted source (sim reset, bag replay): start again.
                 self.reset()
@@ -361,8 +375,8 @@ class RollingEnergyMonitor:
             elif len(sample[2]) != len(last_dq):
                 raise ValueError(f'{len(sample[2])} joints after {len(last_dq)}')
             else:
-                power = 0.5 * (np.dot(last_dq, last_tau) + np.dot(sample[2], sample[3]))
-                self.work_total += float(power) * (sample[0] - last_t)
+                # Mean effort times displacement over the interval (figures.interval_work).
+                self.work_total += float(np.dot(sample[3], sample[1] - self._joints[-1][1]))
         self._joints.append(sample)
         self.samples_total += 1
         self._trim(self._joints, sample[0])
@@ -409,9 +423,9 @@ class RollingEnergyMonitor:
         if len(self._odom) >= 2:
             o = np.array(self._odom)
             if self.link_length is not None:
-                odom = dict(base_t=o[:, 0], base_pose=o[:, 1:4], joint_positions=q,
-                            link_length=self.link_length)
+                odom = dict(base_t=o[:, 0], base_pose=o[:, 1:4], link_length=self.link_length)
             else:
                 odom = dict(com_t=o[:, 0], com_xy=o[:, 1:3], com_heading=o[:, 3])
         return energy_figures(t, dq, tau, period_s=period, skip_periods=self.skip_periods,
-                              total_mass=self.total_mass, c_t=self.c_t, gravity=self.gravity, **odom)
+                              total_mass=self.total_mass, c_t=self.c_t, gravity=self.gravity,
+                              joint_positions=q, **odom)

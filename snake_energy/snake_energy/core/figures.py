@@ -100,6 +100,54 @@ def window_integral(t, y, start: float, end: float):
     return _scalar(np.tensordot(widths, mid, axes=(0, 0)))
 
 
+def interval_integral(t, y, start: float, end: float):
+    """Integral over [start, end] of samples that each hold the mean over the interval
+    ending at their time, (t[k-1], t[k]]: a joint-state record (the modules' FEEDBACK
+    reports velocity and torque so, the DBC says; the simulator's instantaneous samples
+    at a uniform rate make it the rectangle rule, which over whole periods of a periodic
+    signal agrees with the trapezoid). The first sample's interval is empty.
+
+    Why not the trapezoid: a short interval after a late one (a loop catching up) holds
+    the transient of the setpoint that just landed; the trapezoid would weight it by
+    half its neighbour's interval too. t (T,) s increasing; y (T,) or (T, k).
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    widths = np.clip(t[1:], start, end) - np.clip(t[:-1], start, end)
+    return _scalar(np.tensordot(widths, y[1:], axes=(0, 0)))
+
+
+def interval_mean(t, y, start: float, end: float):
+    """Mean over [start, end] of interval-mean samples (:func:`interval_integral`)."""
+    return interval_integral(t, y, start, end) / (end - start)
+
+
+def interval_work(t, joint_positions, joint_efforts, start: float, end: float):
+    """J, the joints' input work over [start, end] from a joint-state record whose efforts
+    are means over the interval each sample ends, (t[k-1], t[k]] (the modules' FEEDBACK,
+    the simulator's /joint_states): sum_k tau[k] * (q[k] - q[k-1]), an interval cut by
+    the window counted by the part inside it.
+
+    Returns (per joint (n,), per interval summed over the joints (T-1,)).
+
+    Why displacement, not tau*dq*dt: a module's interval is its own (a SYNC handled
+    late, whole physics steps), not the stamps' one, and a mean torque weighted by the
+    wrong interval is biased where the interval and the torque go together (a short
+    interval after a late one holds the transient of the setpoint that just landed).
+    The positions at the interval's ends cover the module's own interval, whatever its
+    length, and a sample repeated in the record adds nothing. t (T,) s increasing;
+    joint_positions rad, joint_efforts N*m, (T, n).
+    """
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(joint_positions, dtype=float)
+    tau = np.asarray(joint_efforts, dtype=float)
+    full = np.diff(t)
+    inside = np.clip(t[1:], start, end) - np.clip(t[:-1], start, end)
+    share = np.divide(inside, full, out=np.zeros_like(full), where=full > 0)
+    work = tau[1:] * np.diff(q, axis=0) * share[:, None]
+    return work.sum(axis=0), work.sum(axis=1)
+
+
 def window_samples(t, y, start: float, end: float):
     """(grid, values): the samples strictly inside (start, end) plus the interpolated ends."""
     t = np.asarray(t, dtype=float)

@@ -166,7 +166,8 @@ def test_rolling_monitor_matches_batch_figures_over_its_window():
     batch = energy_figures(t[kept], dq[kept], tau[kept], period_s=fig.period_s, skip_periods=0)
     assert fig.power_in == pytest.approx(batch.power_in, rel=1e-9)
     assert fig.speed == pytest.approx(0.1, rel=1e-9)
-    assert monitor.work_total == pytest.approx(np.trapezoid((dq * tau).sum(axis=1), t), rel=1e-9)
+    power = (dq * tau).sum(axis=1)      # each sample's power over the interval it ends
+    assert monitor.work_total == pytest.approx(np.dot(np.diff(t), power[1:]), rel=1e-9)
 
 
 def test_rolling_monitor_restarts_when_time_goes_back():

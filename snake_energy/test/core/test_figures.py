@@ -39,6 +39,26 @@ def test_window_mean_is_the_interpolant_integral():
     assert columns == pytest.approx([5.5 / 3.0, 11.0 / 3.0])
 
 
+def test_interval_mean_weights_each_sample_by_the_interval_it_ends():
+    t = np.array([0.0, 1.0, 3.0, 4.0])
+    y = np.array([9.0, 2.0, 1.0, 4.0])      # y[k]: the mean over (t[k-1], t[k]]
+    # over [0.5, 3.5]: 2 * 0.5 + 1 * 2 + 4 * 0.5 (the first sample's interval is empty)
+    assert figures.interval_integral(t, y, 0.5, 3.5) == pytest.approx(5.0)
+    assert figures.interval_mean(t, np.column_stack([y, -y]), 0.5, 3.5) == \
+        pytest.approx([5.0 / 3.0, -5.0 / 3.0])
+
+
+def test_interval_means_of_a_jittered_record_give_the_true_mean_where_the_trapezoid_does_not():
+    # A loop that catches up after each late cycle: a short interval follows a long one,
+    # and what a short one holds is the transient of the setpoint that just landed.
+    gaps = np.tile([0.018, 0.002], 200)
+    t = np.concatenate(([0.0], np.cumsum(gaps)))
+    means = np.concatenate(([0.0], np.tile([1.0, -5.0], 200)))   # W over each interval
+    true_mean = (0.018 * 1.0 + 0.002 * -5.0) / 0.020
+    assert figures.interval_mean(t, means, 0.0, t[-1]) == pytest.approx(true_mean)
+    assert abs(figures.window_mean(t, means, 0.0, t[-1]) - true_mean) > 1.0
+
+
 def straight_track(speed, sway, heading_swing, direction=0.0, periods=4, samples=400):
     """COM moving at ``speed`` along ``direction`` with a lateral sway and a heading that
     swings in step with it (as a serpenoid's mean link heading does)."""

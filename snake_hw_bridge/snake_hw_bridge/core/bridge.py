@@ -115,6 +115,9 @@ class BridgeSettings:
         return 1.0 / self.control_rate_hz
 
 
+RECENT_FEEDBACK = 4     # FEEDBACK records kept per module, by the SYNC they answer
+
+
 @dataclasses.dataclass
 class ModuleTrack:
     """What the bridge knows of one module."""
@@ -122,6 +125,10 @@ class ModuleTrack:
     joint: str | None                 # joint name, None for the head module
     feedback: proto.Feedback | None = None
     feedback_s: float = -math.inf     # s, when the last FEEDBACK was read
+    # The last few FEEDBACK records by the SYNC they answer (oldest first), so that a
+    # joint state can be one SYNC's set when modules answer at different times.
+    recent_feedback: collections.OrderedDict = dataclasses.field(
+        default_factory=collections.OrderedDict)
     status: proto.Status | None = None
     status_s: float = -math.inf
     lag_cycles: int = 0               # SYNCs between the one answered and the last sent
@@ -172,7 +179,9 @@ class TrajectoryJob:
 
 @dataclasses.dataclass(frozen=True)
 class JointStateSample:
-    stamp_s: float            # s, when the newest feedback was read
+    stamp_s: float            # s, when the SYNC the newest feedback answers was sent: the
+                              # instant its positions were sampled and the end of the interval
+                              # its velocities and efforts are means over (the DBC's FEEDBACK)
     positions: np.ndarray     # rad, NaN for a joint never heard from
     velocities: np.ndarray    # rad/s
     efforts: np.ndarray       # N*m
@@ -215,6 +224,7 @@ class BridgeCore(ClosedOnExit):
         self._rate: RateFigures | None = None          # the last diagnostics window
         self.last_setpoints: tuple[np.ndarray, np.ndarray] | None = None
         self._last_sync = -1                          # counter of the last SYNC sent
+        self._sync_sent_s = [-math.inf] * 256         # s, when each SYNC counter was last sent
         self._estop_sent_s = -math.inf
         self._retry: dict[int, can.Message] = {}      # id -> frame that must still go out
         self.counts = collections.Counter()
@@ -374,7 +384,7 @@ class BridgeCore(ClosedOnExit):
         # Without all setpoints the SYNC is skipped: the modules then keep applying
         # the previous complete set instead of a mix of old and new.
         if self.state not in MOVING or self._send_setpoints(now_s):
-            self._send_sync()
+            self._send_sync(now_s)
         return new_feedback
 
     def _send_setpoints(self, now_s: float) -> bool:
@@ -395,10 +405,11 @@ class BridgeCore(ClosedOnExit):
         self.last_setpoints = (q, dq)
         return True
 
-    def _send_sync(self) -> None:
+    def _send_sync(self, now_s: float) -> None:
         counter = (self._last_sync + 1) % 256
         if self._send(self.protocol.sync_frame(counter), retry=False):
             self._last_sync = counter
+            self._sync_sent_s[counter] = now_s
             self._syncs_sent += 1
 
     def _send(self, frame: can.Message, retry: bool = True) -> bool:
@@ -440,6 +451,10 @@ class BridgeCore(ClosedOnExit):
         if isinstance(record, proto.Feedback):
             module = self._by_node[record.node_id]
             module.feedback, module.feedback_s = record, now_s
+            module.recent_feedback.pop(record.sync_echo, None)
+            module.recent_feedback[record.sync_echo] = record
+            while len(module.recent_feedback) > RECENT_FEEDBACK:
+                module.recent_feedback.popitem(last=False)
             self._feedback_state(module, record.state, now_s)
             module.feedback_frames += 1
             module.lag_cycles = (self._last_sync - record.sync_echo) % 256
@@ -579,15 +594,39 @@ class BridgeCore(ClosedOnExit):
 
     # -- outputs ----------------------------------------------------------------------------
     def joint_state(self) -> JointStateSample:
-        """Latest feedback of each joint (NaN if never heard); stale values stay as last read."""
+        """The newest joint state (:meth:`joint_states_since`), whatever was taken before."""
+        return self.joint_states_since(-math.inf)[-1]
+
+    def joint_states_since(self, stamp_s: float) -> list[JointStateSample]:
+        """The joint states newer than ``stamp_s`` (s), oldest first: one per SYNC that
+        every fresh module has answered, stamped with that SYNC (a set sampled at one
+        instant). Every such SYNC, not just the newest: the FEEDBACK's torque is a mean
+        over the interval since the previous SYNC, and a consumer that misses an
+        interval gets its work wrong. With no SYNC answered by all (a module silent
+        but not yet stale), the latest feedback of each joint. NaN for a joint never
+        heard from; a stale joint's values stay as last read.
+        """
+        fresh = [m for m in self._servos if not m.stale and m.recent_feedback]
+        common = set.intersection(*(set(m.recent_feedback) for m in fresh)) if fresh else set()
+        echoes = sorted((e for e in common if self._sync_sent_s[e] > stamp_s),
+                        key=lambda e: -((self._last_sync - e) % 256))        # oldest first
+        if echoes:
+            return [self._sync_set(echo) for echo in echoes]
+        latest = self._sync_set(None)
+        return [latest] if latest.stamp_s > stamp_s or stamp_s == -math.inf else []
+
+    def _sync_set(self, echo: int | None) -> JointStateSample:
+        """Each joint's FEEDBACK answering SYNC ``echo`` (its latest if it has none, or
+        if ``echo`` is None), stamped with that SYNC's send time."""
         n = len(self._servos)
         q, dq, tau = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
         stamp = -math.inf
         for k, module in enumerate(self._servos):
-            if module.feedback is not None:
-                q[k], dq[k], tau[k] = (module.feedback.position, module.feedback.velocity,
-                                       module.feedback.torque)
-                stamp = max(stamp, module.feedback_s)
+            record = module.recent_feedback.get(echo, module.feedback)
+            if record is not None:
+                q[k], dq[k], tau[k] = record.position, record.velocity, record.torque
+                sampled_s = self._sync_sent_s[record.sync_echo]
+                stamp = max(stamp, sampled_s if sampled_s > -math.inf else module.feedback_s)
         return JointStateSample(stamp, q, dq, tau)
 
     def diagnostics(self, now_s: float) -> list[DiagnosticItem]:

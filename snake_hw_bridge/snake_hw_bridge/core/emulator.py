@@ -249,12 +249,15 @@ class EmulatorCore(ClosedOnExit):
         self._pending.clear()
         self.last_sync = counter
         self.counts['syncs'] += 1
+        # Position at the SYNC, velocity and torque over the interval since the last
+        # (the DBC's FEEDBACK; snake_description.interval_means says why).
+        velocities, torques = self.servos.interval_means.take()
         for node, k in self._servo_index.items():
             if node in self.faults.silent:
                 continue
             frame = self.protocol.feedback_frame(
-                node, float(self.servos.q[k]), float(self.servos.dq[k]),
-                float(self.servos.tau[k]), self.states[node], counter)
+                node, float(self.servos.q[k]), float(velocities[k]), float(torques[k]),
+                self.states[node], counter)
             if node in self.faults.corrupt:
                 frame = self._corrupted(node, frame)
             if node in self.faults.delayed:
@@ -388,9 +391,12 @@ class EmulatorCore(ClosedOnExit):
     def _latency_item(self) -> DiagnosticItem:
         """How late the emulator answers SYNC (the firmware's answer is immediate)."""
         lat = sorted(self.latencies_s)
+        # The body's own account of its input work: what /joint_states' power should average to.
+        body = [('body_work_j', f'{self.servos.work_j:.6f}'),
+                ('body_time_s', f'{self.servos.time_s:.6f}')]
         if not lat:
             return item('module emulator', Level.OK, 'no SYNC answered yet', 'emulator',
-                        [('answer_latency_window', 0)])
+                        [('answer_latency_window', 0), *body])
         mean, worst = sum(lat) / len(lat), lat[-1]
         p95 = lat[min(len(lat) - 1, int(0.95 * len(lat)))]
         level = Level.WARN if worst > LATENCY_WARN_S else Level.OK
@@ -402,7 +408,7 @@ class EmulatorCore(ClosedOnExit):
                   ('answer_latency_last_ms', f'{1e3 * self.latencies_s[-1]:.2f}'),
                   ('answer_latency_mean_ms', f'{1e3 * mean:.2f}'),
                   ('answer_latency_p95_ms', f'{1e3 * p95:.2f}'),
-                  ('answer_latency_max_ms', f'{1e3 * worst:.2f}')]
+                  ('answer_latency_max_ms', f'{1e3 * worst:.2f}'), *body]
         return item('module emulator', level, message, 'emulator', values)
 
     def close(self) -> None:

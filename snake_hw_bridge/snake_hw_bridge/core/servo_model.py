@@ -40,6 +40,8 @@ import enum
 
 import numpy as np
 
+from snake_description.interval_means import IntervalMeans
+
 INTERPOLATION_HORIZON_S = 0.05   # s, the firmware moves a reference on this long at most
 MAX_SUBSTEPS = 40                # per advance() call; longer gaps take longer sub-steps
 
@@ -79,8 +81,15 @@ class JointBody(abc.ABC):
 
     State ``q`` (rad), ``dq`` (rad/s), ``tau`` (N*m, the motor torque of the last
     step), joint order. Per joint: the last setpoint ``q_ref``/``dq_ref`` and its age,
-    and the ``drive`` mode. Subclasses integrate the body in :meth:`advance` and
-    say what they are in ``summary`` (one line, for the log).
+    and the ``drive`` mode. Subclasses integrate the body in :meth:`advance`, pass
+    every integration step to :meth:`_integrated`, and say what they are in
+    ``summary`` (one line, for the log).
+
+    What FEEDBACK reports: ``interval_means``, the velocity and torque averaged over
+    the time since the previous SYNC (:mod:`snake_description.interval_means` says why).
+    ``work_j`` (J) is the motors' input work on the body, the integral of sum(tau*dq)
+    over every step, ``time_s`` (s) the time integrated: the ground truth a power
+    measurement through the bus is checked against.
     """
 
     summary: str
@@ -94,6 +103,15 @@ class JointBody(abc.ABC):
         self.dq_ref = np.zeros(n)       # rad/s
         self.ref_age = np.zeros(n)      # s since the last setpoint
         self.drive = np.full(n, Drive.LIMP, dtype=int)
+        self.work_j = 0.0
+        self.time_s = 0.0
+        self.interval_means = IntervalMeans(n)
+
+    def _integrated(self, h: float, dq: np.ndarray, tau: np.ndarray) -> None:
+        """Account one integration step of ``h`` s ending at velocity dq and torque tau."""
+        self.work_j += h * float(np.dot(tau, dq))
+        self.time_s += h
+        self.interval_means.add(h, dq, tau)
 
     def set_reference(self, index, q_ref, dq_ref) -> None:
         self.q_ref[index], self.dq_ref[index], self.ref_age[index] = q_ref, dq_ref, 0.0
@@ -160,3 +178,4 @@ class ServoBank(JointBody):
             self.q = np.clip(q, -p.position_limit, p.position_limit)
             self.dq = np.where(at_stop, 0.0, dq)
             self.tau = tau
+            self._integrated(h, self.dq, tau)

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from snake_description.interval_means import IntervalMeans
+
 from . import chain
 from .friction import FrictionModel
 from .integrators import ServoStepWorkspace
@@ -102,6 +104,9 @@ class SnakeStepper:
         self._z = absolute_from_generalized(q)
         self._zd = self._zd_prev = np.zeros(self.model.nv)
         self._tau = np.zeros(self.n_joints)
+        # What /joint_states publishes (snake_description.interval_means): the means
+        # over the steps since the node's last message.
+        self.interval_means = IntervalMeans(self.n_joints)
         self._last_reference = reference     # (q_ref, dq_ref) of the last step
         self._t = 0.0
         self._hold_pose = None
@@ -139,6 +144,7 @@ class SnakeStepper:
         if not math.isfinite(zd @ zd):           # NaN or inf anywhere (cheaper than isfinite().all())
             raise FloatingPointError(f'simulation diverged at t = {self._t:.4f} s')
         self._zd_prev, self._z, self._zd, self._tau = self._zd, z, zd, tau
+        self.interval_means.add(self.dt, zd[3:] - zd[2:-1], tau)
         self._last_reference = (q_ref.copy(), dq_ref.copy())    # the caller may reuse its arrays
         self._t += self.dt
         self._state = None

@@ -50,9 +50,18 @@ def test_monitor_figures_from_the_rollout_samples_equal_the_rollout_figures(name
     assert monitor.window_start_s == pytest.approx(summary['window_start'], abs=1e-12)
     # The rollout interpolates the COM at the boundaries with its rates (cubic Hermite),
     # the monitor linearly: 1 ms apart they differ by ~1e-8 of the displacement.
-    for key in ('power_in', 'speed', 'arc_speed', 'heading_rate', 'cost_of_transport',
-                'tow_efficiency'):
+    for key in ('speed', 'arc_speed', 'heading_rate'):
         assert getattr(monitor, key) == pytest.approx(summary[key], rel=1e-6, abs=1e-7), key
+    # A joint-state record's efforts are interval means (the modules' FEEDBACK, the sim
+    # node's /joint_states), so the record's work is mean effort times displacement per
+    # interval; the rollout's samples are instants, integrated by the trapezoid: 1 ms
+    # apart the two differ by < 0.1 %, and fed instants without positions the record's
+    # rule is the rectangle rule, equal over whole periods.
+    for key in ('power_in', 'cost_of_transport', 'tow_efficiency'):
+        assert getattr(monitor, key) == pytest.approx(summary[key], rel=2e-3), key
+    instants = energy_figures(t, trajectory['joint_velocities'], trajectory['joint_torques'],
+                              period_s=gait.period, skip_periods=2)
+    assert instants.power_in == pytest.approx(summary['power_in'], rel=1e-6)
     if name == 'turning':
         assert summary['arc_speed'] > summary['speed'] > 0      # a chord of the circle
         assert monitor.turning_radius == pytest.approx(summary['turning_radius'], rel=1e-6)

@@ -1,0 +1,47 @@
+"""What /joint_states' velocity and effort mean: averages over the interval since the
+previous sample (ROS-free).
+
+The modules' FEEDBACK reports each joint's velocity and torque averaged over the
+interval since the previous SYNC (the DBC says so; a drive's encoder-difference
+velocity and averaged current are such means), the position at the SYNC; the
+simulator publishes its /joint_states the same way. The energy figures take the work
+of an interval as its mean effort times the displacement between its end positions
+(``snake_energy.core.figures.interval_work``).
+
+Why means: within a control cycle the servo torque swings with the age of the
+reference (a late SYNC's frozen reference, the jump when the next setpoint lands),
+and the state at each SYNC is one phase of that swing. Through the CAN bridge on a
+loaded host the mean of the sampled tau*dq came out at 0.21-0.26 W where the
+hardware-in-the-loop body took 0.32 W; with interval means, one message per SYNC
+and the displacement rule, 0.321 W (``benchmarks/probe_hil_power.py``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class IntervalMeans:
+    """Running means of ``n`` joints' velocity (rad/s) and effort (N*m) over the steps
+    added since the last :meth:`take`."""
+
+    def __init__(self, n: int):
+        self._duration_s = 0.0
+        self._velocity = np.zeros(n)     # rad, integral of the velocity
+        self._effort = np.zeros(n)       # N*m*s, integral of the effort
+        self._last = (np.zeros(n), np.zeros(n))
+
+    def add(self, h: float, velocity, effort) -> None:
+        """One integration step of ``h`` s that ended at ``velocity`` and ``effort``."""
+        self._duration_s += h
+        self._velocity += h * np.asarray(velocity, dtype=float)
+        self._effort += h * np.asarray(effort, dtype=float)
+
+    def take(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rad/s, N*m) means since the previous call, which starts a new interval; the
+        previous means again if nothing was added since."""
+        if self._duration_s > 0:
+            self._last = (self._velocity / self._duration_s, self._effort / self._duration_s)
+            self._duration_s = 0.0
+            self._velocity = np.zeros_like(self._velocity)
+            self._effort = np.zeros_like(self._effort)
+        return self._last[0].copy(), self._last[1].copy()
