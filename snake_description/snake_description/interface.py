@@ -14,15 +14,21 @@ Name                                                       Type / meaning
                                                            points with velocities, else linear;
                                                            reliable, depth 100; stale after
                                                            ``command_timeout_s`` -> hold pose.
-``/joint_states`` (out)                                    ``sensor_msgs/JointState``: position (rad),
-                                                           velocity (rad/s), effort = joint torque
-                                                           (N*m), stamped, names tail to head.
+``/joint_states`` (out)                                    ``sensor_msgs/JointState``: position (rad)
+                                                           at the stamp; velocity (rad/s) and effort
+                                                           = joint torque (N*m) means over the
+                                                           interval since the previous message
+                                                           (:mod:`.interval_means`); names tail to
+                                                           head.
 ``/diagnostics`` (out)                                     ``diagnostic_msgs/DiagnosticArray``
 ``~/emergency_stop`` (service)                             ``std_srvs/Trigger``: stop at once, latch
                                                            until ``~/enable`` true.
 ``~/enable`` (service)                                     ``std_srvs/SetBool``
 ``/odom`` (sim only)                                       ``nav_msgs/Odometry``: COM pose and twist,
                                                            frame ``odom``, child ``base_link``.
+``/odom/model`` (terrain_estimator)                        ``nav_msgs/Odometry`` as ``/odom``: the
+                                                           base motion the model predicts from the
+                                                           joints on the estimated ground.
 ``/snake_markers`` (sim only)                              ``visualization_msgs/MarkerArray``
 ``/cmd_vel`` (gait node in)                                ``geometry_msgs/Twist``
 =========================================================  ===========================================
@@ -32,6 +38,9 @@ TRAJECTORY_TOPIC = '/joint_trajectory_controller/joint_trajectory'
 JOINT_STATES_TOPIC = '/joint_states'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 ODOM_TOPIC = '/odom'
+# The model odometry (terrain_estimator: the base motion the model predicts from the
+# joints on the estimated ground), for a robot without motion capture.
+MODEL_ODOM_TOPIC = '/odom/model'
 MARKERS_TOPIC = '/snake_markers'
 CMD_VEL_TOPIC = '/cmd_vel'
 EMERGENCY_STOP_SERVICE = '~/emergency_stop'

@@ -6,8 +6,11 @@ Subscribes ``/joint_states`` (sensor_msgs/JointState: effort = joint torque)
 and the gait's ``/joint_trajectory_controller/joint_trajectory`` (the reference
 for the tracking error, :mod:`snake_energy.core.tracking`) and, when something
 publishes it, ``/odom`` (nav_msgs/Odometry, REP-105: the pose of
-``base_link``, from which and the joint angles the COM and body heading follow); the
-same code runs against the simulator and the hardware bridge. The figures are
+``base_link``, from which and the joint angles the COM and body heading follow), or,
+while no ``/odom`` comes (a robot without motion capture), the terrain estimator's
+model odometry ``/odom/model`` (the figures' window then ends where its poses do, a
+period behind; ``speed_source`` in /diagnostics says which); the same code runs
+against the simulator and the hardware bridge. The figures are
 :class:`snake_energy.core.energy.RollingEnergyMonitor`'s over the last
 ``window_s`` seconds of message stamps, averaged over whole gait periods
 (period from ``period_s``, else detected from the joint angles).
@@ -30,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
@@ -51,6 +55,8 @@ from .core.tracking import TrackingWindow, tracking_percent
 
 DIAGNOSTIC_NAME = 'snake_gait: energy_monitor'
 FEEDBACK_DEPTH = 200
+# s (wall) without /odom after which the model odometry stands in for it
+MEASURED_ODOM_STALE_S = 2.0
 # EnergyFigures fields published as one Float64 topic each (~/<name>); the
 # other names of interface.ENERGY_FIGURE_NAMES have publishers of their own.
 _OWN_PUBLISHERS = ('energy_total', 'power_instant', 'power_per_joint')
@@ -90,6 +96,8 @@ class EnergyMonitorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._epoch_ns: int | None = None   # first stamp: times are kept relative to it
+        self._pose_source = 'none'          # the topic the buffered poses came from
+        self._measured_odom_wall = -math.inf
         self._skipped = 0                   # joint states without our joints
 
         self._figure_pubs = {name: self.create_publisher(Float64, f'~/{name}', 10)
@@ -105,6 +113,8 @@ class EnergyMonitorNode(Node):
         self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_joint_state,
                                  feedback)
         self.create_subscription(Odometry, interface.ODOM_TOPIC, self._on_odom, feedback)
+        self.create_subscription(Odometry, interface.MODEL_ODOM_TOPIC, self._on_model_odom,
+                                 feedback)
         # The gait's reference, for the tracking error: reliable as the gait publishes it
         # (a lost message would leave a gap in the reference).
         self.tracking = TrackingWindow(self.monitor.window_s)
@@ -163,6 +173,17 @@ class EnergyMonitorNode(Node):
         self.tracking.push_reference((ns - self._epoch_ns) * 1e-9, times, positions[:, order])
 
     def _on_odom(self, msg: Odometry) -> None:
+        self._measured_odom_wall = time.monotonic()
+        self._push_pose(interface.ODOM_TOPIC, msg)
+
+    def _on_model_odom(self, msg: Odometry) -> None:
+        if time.monotonic() - self._measured_odom_wall > MEASURED_ODOM_STALE_S:
+            self._push_pose(interface.MODEL_ODOM_TOPIC, msg)
+
+    def _push_pose(self, source: str, msg: Odometry) -> None:
+        if source != self._pose_source:
+            self.monitor.clear_odometry()      # another frame: never mix the two
+            self._pose_source = source
         x, y, heading = conversions.odometry_planar_pose(msg)
         self.monitor.push_odom(self._seconds(msg.header.stamp), x, y, heading)
 
@@ -174,7 +195,8 @@ class EnergyMonitorNode(Node):
         self._per_joint_pub.publish(Float64MultiArray(data=list(figures.power_per_joint)))
         self._diagnostics_pub.publish(conversions.status_to_diagnostics(
             DIAGNOSTIC_NAME, 'energy', _level(figures), _summary(figures),
-            _diagnostic_values(figures, self.monitor, self._epoch_ns),
+            _diagnostic_values(figures, self.monitor, self._epoch_ns) | {
+                'speed_source': self._pose_source if math.isfinite(figures.speed) else 'none'},
             self.get_clock().now().to_msg()))
 
 

@@ -46,7 +46,7 @@ from .bags.writer import FLUSH_PERIOD_S
 # The stack's topics, the energy monitor's figures and the gait tuner's results
 # (snake_description.interface; a topic nobody publishes is not in the bag).
 DEFAULT_TOPICS = (interface.TRAJECTORY_TOPIC, interface.JOINT_STATES_TOPIC,
-                  interface.ODOM_TOPIC, interface.DIAGNOSTICS_TOPIC,
+                  interface.ODOM_TOPIC, interface.MODEL_ODOM_TOPIC, interface.DIAGNOSTICS_TOPIC,
                   *interface.ENERGY_TOPICS, *interface.TUNER_TOPICS)
 GRAPH_POLL_PERIOD_S = 0.2
 # After a stop request, keep taking messages until none came for DRAIN_QUIET_S

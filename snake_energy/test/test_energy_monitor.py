@@ -49,6 +49,15 @@ def crawl():
     return exact, published
 
 
+def latest_monitor_values(diagnostics) -> dict:
+    """The key-values of the newest energy monitor status among ``diagnostics``."""
+    for msg in reversed(diagnostics):
+        for status in msg.status:
+            if status.name == 'snake_gait: energy_monitor':
+                return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
 def arrays(states):
     t = np.array([s.t for s in states])
     return (t, np.array([s.joint_positions for s in states]),
@@ -114,17 +123,10 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
         odom_pub.publish(conversions.odometry(state, stamp))       # REP-105 base_link pose
         joint_pub.publish(conversions.joint_state(state, ROBOT.joint_names, stamp))
 
-    def monitor_values():
-        for msg in reversed(diagnostics):
-            for status in msg.status:
-                if status.name == 'snake_gait: energy_monitor':
-                    return {kv.key: kv.value for kv in status.values}
-        return {}
-
     # Best effort drops what is sent before both ends have matched: repeat the
     # first sample (the monitor ignores a repeated stamp) until it is counted.
     warm_up = ros_node.create_timer(0.05, lambda: send(steady[0]))
-    assert ros_node.spin_until(lambda: monitor_values().get('samples') == '1', 15)
+    assert ros_node.spin_until(lambda: latest_monitor_values(diagnostics).get('samples') == '1', 15)
     ros_node.destroy_timer(warm_up)
     # Lockstep: each joint state is echoed on ~/power_instant (its own sum tau*dphi) before
     # the next goes out, so a busy machine cannot overflow a best-effort queue; a sample
@@ -136,11 +138,13 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
             if ros_node.spin_until(lambda e=expected: echoes and echoes[-1].data == e, 2.0):
                 break
 
+    def monitor_values():
+        return latest_monitor_values(diagnostics)
     assert ros_node.spin_until(lambda: monitor_values().get('samples') == str(len(steady)), 15), \
         f'monitor saw {monitor_values().get("samples")} of {len(steady)} joint states'
     seen = len(power_in_msgs)
     assert ros_node.spin_until(lambda: len(power_in_msgs) > seen, 5)
-    values = monitor_values()
+    values = latest_monitor_values(diagnostics)
     assert values['restarts'] == '0'
 
     t, q, dq, tau, com, heading = arrays(steady)
@@ -160,3 +164,45 @@ def test_monitor_node_fed_recorded_joint_states(crawl, launch_node, ros_node):
     assert power_in_msgs[-1].data == pytest.approx(power_in, rel=1e-3)
     assert float(values['energy_total']) == pytest.approx(
         np.sum(tau[1:] * np.diff(q, axis=0)), rel=1e-5)      # effort times displacement
+
+
+@pytest.mark.slow
+def test_without_odom_the_speed_comes_from_the_model_odometry(crawl, launch_node, ros_node):
+    """A robot without motion capture: the terrain estimator's /odom/model, a second
+    behind the joint states; the figures end where its poses do, and say their source."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    from snake_sim import conversions
+
+    _, states = crawl
+    launch_node('snake_energy', 'energy_monitor', params={'window_s': 100.0,
+                                                          'publish_rate_hz': 5.0})
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+    joint_pub = ros_node.create_publisher(JointState, interface.JOINT_STATES_TOPIC, 100)
+    model_pub = ros_node.create_publisher(Odometry, interface.MODEL_ODOM_TOPIC, 100)
+    assert ros_node.wait_for_match(joint_pub, 20) and ros_node.wait_for_match(model_pub, 20)
+    clock = conversions.SimClock(1_700_000_000 * 10**9)
+    lag = 100                                   # samples: 1 s at 100 Hz
+    for k, state in enumerate(states):
+        joint_pub.publish(conversions.joint_state(state, ROBOT.joint_names,
+                                                  clock.stamp(state.t)))
+        if k >= lag:
+            model_pub.publish(conversions.odometry(states[k - lag],
+                                                   clock.stamp(states[k - lag].t)))
+        ros_node.spin_until(lambda: False, 0.002)       # paced: best effort keeps up
+
+    assert ros_node.spin_until(lambda: latest_monitor_values(diagnostics).get('speed_source')
+                               == interface.MODEL_ODOM_TOPIC, 20), latest_monitor_values(diagnostics)
+    values = latest_monitor_values(diagnostics)
+    # whole periods that end at the last pose, 1 s before the last joint state
+    last_pose_s = states[-1 - lag].t - states[0].t
+    assert float(values['window_start_s']) + float(values['duration_s']) <= last_pose_s + 0.02
+    t, q, dq, tau, _, _ = arrays(states[:-lag])
+    base = np.array([s.base_pose for s in states[:-lag]])
+    offline = energy_figures(t, dq, tau, period_s=float(values['period_s']), skip_periods=0,
+                             base_t=t, base_pose=base, joint_positions=q,
+                             link_length=ROBOT.link.length)
+    assert float(values['speed']) == pytest.approx(offline.speed, rel=0.02)
+    assert offline.speed > 0.05

@@ -5,6 +5,13 @@ alike) and, every ``period_s`` seconds of message stamps, fits C_T and C_N (1/s)
 the last ``window_s`` seconds (:func:`snake_sim.core.terrain.estimate_viscous_friction`,
 on a worker thread: the subscription keeps taking messages meanwhile). Publishes:
 
+  ``/odom/model`` nav_msgs/Odometry (``odom`` -> ``base_link``, REP-105), after each
+      estimate: the base motion the model predicts from the window's joints on the
+      ground just estimated (:func:`snake_sim.core.terrain.model_odometry`), joined to
+      what was published before (:class:`~snake_sim.core.terrain.OdometryChain`), at
+      ``model_odom_rate_hz`` of stamps: one estimate period late, for a robot without
+      motion capture (the energy monitor uses it when no /odom comes); nothing after
+      a poor fit;
   ``~/friction`` std_msgs/Float64MultiArray, after each estimate:
       [c_t 1/s, c_n 1/s, c_t_relative_std, c_n_relative_std, r_squared]
       (layout.dim[0].label 'c_t,c_n,c_t_relative_std,c_n_relative_std,r_squared');
@@ -25,6 +32,7 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -37,12 +45,15 @@ from snake_description.description import load_description
 from snake_description.node_runner import run_node
 from snake_description.parameter_checks import positive_parameter
 
+from .core.friction import FrictionModel
 from .core.model import SnakeModel
 from .core.terrain import (
     FrictionEstimate,
     JointStateWindow,
+    OdometryChain,
     estimate_status,
     estimate_viscous_friction,
+    model_odometry,
 )
 
 DIAGNOSTIC_NAME = 'snake_sim: terrain_estimator'
@@ -55,6 +66,7 @@ _PARAMETERS = {
     'burn_in_s': (1.0, 's at the window start left out of the fit (the model base settles)'),
     'publish_rate_hz': (1.0, 'Hz (wall), /diagnostics rate'),
     'stale_after_s': (2.0, 's (wall) without a joint state before the estimate is stale'),
+    'model_odom_rate_hz': (20.0, 'Hz of stamps, /odom/model samples (after each estimate)'),
     'surface': ('', "surface whose C_T, C_N start the search, '' = the description's default"),
 }
 
@@ -89,7 +101,11 @@ class TerrainEstimatorNode(Node):
         self._heard_wall: float | None = None
         self._epoch_ns: int | None = None
 
+        self._odometry = OdometryChain(1.0 / values['model_odom_rate_hz'], self._burn_in_s)
         self._array_pub = self.create_publisher(Float64MultiArray, '~/friction', 10)
+        # A window's samples go out at once: deep enough for a period's worth.
+        self._odom_pub = self.create_publisher(Odometry, interface.MODEL_ODOM_TOPIC, QoSProfile(
+            depth=max(10, int(2 * values['period_s'] * values['model_odom_rate_hz']))))
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
         feedback = QoSProfile(depth=FEEDBACK_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -116,8 +132,16 @@ class TerrainEstimatorNode(Node):
         if self._pending is None and self.window.due():
             t, q, dq, tau = self.window.take()
             self._pending = self._worker.submit(
-                estimate_viscous_friction, self._model, t, q, dq, tau, initial=self._initial,
-                burn_in_s=self._burn_in_s)
+                self._estimate_and_locate, t, q, dq, tau, self._initial)
+
+    def _estimate_and_locate(self, t, q, dq, tau, initial):
+        """(estimate, odometry samples): the worker's job, no ROS call."""
+        estimate = estimate_viscous_friction(self._model, t, q, dq, tau, initial=initial,
+                                             burn_in_s=self._burn_in_s)
+        if estimate_status(estimate, None)[0] != 'ok':
+            return estimate, ()          # a poor fit's ground would send the odometry astray
+        ground = FrictionModel(c_t=estimate.c_t, c_n=estimate.c_n)
+        return estimate, self._odometry.extend(model_odometry(self._model, ground, t, q, dq))
 
     def _collect(self) -> None:
         """Take a finished estimate (the worker makes no ROS call)."""
@@ -125,10 +149,14 @@ class TerrainEstimatorNode(Node):
             return
         future, self._pending = self._pending, None
         try:
-            estimate = future.result()
+            estimate, located = future.result()
         except ValueError as error:          # a window that cannot be fitted: say why
             self._error = str(error)
             return
+        for t, x, y, yaw, vx, vy, rate in located:
+            self._odom_pub.publish(conversions.planar_odometry(
+                (x, y, yaw), (vx, vy, rate), Time(nanoseconds=self._epoch_ns + int(round(
+                    t * 1e9))).to_msg()))
         self._error = None
         self.estimate = estimate
         self._estimates += 1

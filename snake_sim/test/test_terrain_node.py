@@ -6,12 +6,15 @@ published at twice real time: the node's windows go by message stamps.
 """
 import math
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from snake_description import interface
 from snake_description.description import load_description
 from snake_description.interface import DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC
 from snake_gait.core import SerpenoidParams
@@ -48,6 +51,7 @@ def test_the_node_estimates_the_ground_of_the_joint_states_it_hears(ros_node, la
     publisher = ros_node.create_publisher(JointState, JOINT_STATES_TOPIC, QoSProfile(
         depth=100, reliability=ReliabilityPolicy.RELIABLE))
     arrays = ros_node.collect(Float64MultiArray, '/terrain_estimator/friction')
+    poses = ros_node.collect(Odometry, interface.MODEL_ODOM_TOPIC, qos=QoSProfile(depth=200))
     statuses = []
     ros_node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, lambda m: statuses.append(m)
                                  if m.status and m.status[0].name == NAME else None, 50)
@@ -77,6 +81,18 @@ def test_the_node_estimates_the_ground_of_the_joint_states_it_hears(ros_node, la
     assert arrays[-1].layout.dim[0].label == 'c_t,c_n,c_t_relative_std,c_n_relative_std,r_squared'
     assert c_t == pytest.approx(12.0, rel=0.02) and c_n == pytest.approx(20.0, rel=0.02)
     assert r_squared > 0.999 and 0 < c_n_std < 0.01
+    # The model odometry of each window, joined into one track at 20 Hz of stamps.
+    assert ros_node.spin_until(lambda: len(poses) >= 2, 10)
+    assert (poses[0].header.frame_id, poses[0].child_frame_id) == (interface.ODOM_FRAME,
+                                                                   interface.BASE_FRAME)
+    stamps = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in poses])
+    assert np.allclose(np.diff(stamps), 0.05, atol=1e-6), np.diff(stamps)
+    # from the burn-in (1 s) after the first window's first sample (the first few sent
+    # may go before the subscription matched)
+    assert 1.0 <= stamps[0] - base_ns * 1e-9 - t[0] < 2.0, stamps[0] - base_ns * 1e-9
+    travelled = np.hypot(poses[-1].pose.pose.position.x - poses[0].pose.pose.position.x,
+                         poses[-1].pose.pose.position.y - poses[0].pose.pose.position.y)
+    assert travelled > 0.01
 
     assert ros_node.spin_until(lambda: latest(statuses).get('state') == 'ok'
                                and int(latest(statuses)['estimates']) >= 2, 30), statuses[-1:]

@@ -35,6 +35,8 @@ from .segments import Segment, segments_from_gait_status, segments_from_motion
 from .series import BagSeries, read_series
 
 SKIP_PERIODS = 2
+# Poses that end this much before a segment's end cut its figures there (said in a note).
+POSE_LAG_NOTED_NS = 200_000_000
 FILE_NAMES = {
     'json': 'report.json',
     'csv': 'segments.csv',
@@ -170,6 +172,12 @@ def segment_figures(series: BagSeries, segment: Segment, t0_ns: int, *, total_ma
     joints = series.joint_states
     notes: list = []
     inside = (joints.t_ns >= segment.start_ns) & (joints.t_ns <= segment.end_ns)
+    poses_end_ns = series.odometry.t_ns[-1] if series.odometry is not None else segment.end_ns
+    if segment.start_ns < poses_end_ns < segment.end_ns - POSE_LAG_NOTED_NS:
+        # The model odometry comes a period behind: the figures end where the poses do.
+        inside &= joints.t_ns <= poses_end_ns
+        notes.append(f'averaged up to the last pose, {(segment.end_ns - poses_end_ns) * 1e-9:.2f} '
+                     's before the segment ends')
     t_ns = joints.t_ns[inside]
     q = joints.position[inside]
     keep, reference = _tracking_inputs(series, t_ns, q, notes)

@@ -387,6 +387,14 @@ def read_series(bag: BagReader, *, joint_states_topic: str = interface.JOINT_STA
     warnings: list = []
     joints = read_joint_states(bag, joint_states_topic, clocks, warnings)
     odometry = read_odometry(bag, odom_topic, clocks)
+    if odometry is None and odom_topic == interface.ODOM_TOPIC:
+        # A robot without motion capture: the terrain estimator's model odometry.
+        odometry = read_odometry(bag, interface.MODEL_ODOM_TOPIC, clocks)
+        if odometry is not None:
+            odom_topic = interface.MODEL_ODOM_TOPIC
+            warnings.append(f'no {interface.ODOM_TOPIC}: speed, cost of transport and tow '
+                            f'efficiency from {interface.MODEL_ODOM_TOPIC} (the model '
+                            'odometry of the terrain estimator)')
     reference = read_reference(bag, trajectory_topic, joints.names, clocks, warnings)
     gait, ledger, constants = read_diagnostics(bag, diagnostics_topic, clocks)
     offsets = {source: clocks.offset_ns(source, joint_states_topic) for source in clocks.bases}

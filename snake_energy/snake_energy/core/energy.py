@@ -393,6 +393,10 @@ class RollingEnergyMonitor:
         self._odom.append((t, float(x), float(y), float(heading)))
         self._trim(self._odom, t)
 
+    def clear_odometry(self) -> None:
+        """Forget the pose samples (the pose source changed: its frame is another)."""
+        self._odom.clear()
+
     def _trim(self, buffer: collections.deque, newest: float) -> None:
         while len(buffer) > 2 and buffer[1][0] <= newest - self.window_s:
             buffer.popleft()
@@ -422,6 +426,11 @@ class RollingEnergyMonitor:
         odom = {}
         if len(self._odom) >= 2:
             o = np.array(self._odom)
+            # A pose source that comes late (the model odometry, a period behind) ends
+            # the window where both exist, so that its whole periods have poses.
+            lagging = (t > o[-1, 0]) & (t > t[0])
+            if lagging.any() and (~lagging).sum() >= 2:
+                t, q, dq, tau = (x[~lagging] for x in (t, q, dq, tau))
             if self.link_length is not None:
                 odom = dict(base_t=o[:, 0], base_pose=o[:, 1:4], link_length=self.link_length)
             else:

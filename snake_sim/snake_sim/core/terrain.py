@@ -24,8 +24,10 @@ rest gives nothing (zero torque at any ground): refused. A body whose shape does
 change (a rigid turn) cannot separate C_T from C_N either.
 
 Odometry without motion capture: :func:`model_odometry` integrates the base motion
-the model predicts (on the estimated ground) to a pose. Coulomb friction (mu_T,
-mu_N), the node and the terrain-adaptive gait of issue 13 are not here yet.
+the model predicts (on the estimated ground) to a pose, and :class:`OdometryChain`
+joins the windows into one odometry (the terrain_estimator node publishes it on
+``/odom/model``). Coulomb friction (mu_T, mu_N) and the terrain-adaptive gait of
+issue 13 are not here yet.
 """
 from __future__ import annotations
 
@@ -124,6 +126,61 @@ def model_odometry(model, friction: FrictionModel, t, q, dq,
     motion = JointMotion(t, q, dq, step_s)
     _, _, pose = _predicted_base(model, friction, motion)
     return ModelOdometry(motion.grid[::2], pose[:, 0], pose[:, 1], pose[:, 2])
+
+
+class OdometryChain:
+    """One continuous odometry from the model odometry of overlapping windows.
+
+    Each window's :func:`model_odometry` starts in a frame of its own, from a base at
+    rest; :meth:`extend` places a new window's track so that it agrees with the pose
+    already published at the last published instant (a rigid motion in the plane) and
+    returns the samples after that instant, every ``sample_s`` seconds: REP-105's
+    odom, continuous, drifting as odometry does (a window that does not overlap the
+    last one, or stamps that went back, start it again: ``restarts``). The first window's samples start
+    ``burn_in_s`` after its start (the base's start from rest has died out by then),
+    the later ones long after it when windows overlap by more than the burn-in.
+    """
+
+    def __init__(self, sample_s: float = 0.05, burn_in_s: float = 1.0):
+        if not (sample_s > 0 and burn_in_s >= 0):
+            raise ValueError(f'sample_s must be > 0 and burn_in_s >= 0, got {sample_s}, '
+                             f'{burn_in_s}')
+        self.sample_s, self.burn_in_s = float(sample_s), float(burn_in_s)
+        self.last: tuple[float, float, float, float] | None = None   # t s, x m, y m, yaw rad
+        self.restarts = 0
+
+    def extend(self, track: ModelOdometry) -> np.ndarray:
+        """(K, 7) new samples [t s, x m, y m, yaw rad, vx m/s, vy m/s, yaw rate rad/s] of
+        base_link in odom (velocities expressed in odom, as
+        ``snake_description.conversions.planar_odometry`` takes them); none when the
+        track does not contain the last published instant."""
+        t, yaw = np.asarray(track.t), np.unwrap(np.asarray(track.theta))
+        x, y = np.asarray(track.x), np.asarray(track.y)
+        if self.last is not None and not t[0] <= self.last[0] < t[-1]:
+            # Stamps went back (a sim reset, a bag looped) or skipped past the last
+            # window (joint states stalled): the odometry starts again where it is.
+            self.restarts += 1
+            self.last = None
+        if self.last is None:
+            first = t[0] + self.burn_in_s
+        else:
+            first = self.last[0]
+            # the rigid motion taking the track's pose at that instant to the published one
+            at = [np.interp(first, t, v) for v in (x, y, yaw)]
+            turn = self.last[3] - at[2]
+            c, s = math.cos(turn), math.sin(turn)
+            x, y = (self.last[1] + c * (x - at[0]) - s * (y - at[1]),
+                    self.last[2] + s * (x - at[0]) + c * (y - at[1]))
+            yaw = yaw + turn
+        times = np.arange(first + (self.sample_s if self.last else 0.0), t[-1] + 1e-12,
+                          self.sample_s)
+        if len(times) == 0:
+            return np.empty((0, 7))
+        samples = np.column_stack(
+            [times, *(np.interp(times, t, v) for v in (x, y, yaw)),
+             *(np.interp(times, t, np.gradient(v, t)) for v in (x, y, yaw))])
+        self.last = tuple(float(v) for v in samples[-1, :4])
+        return samples
 
 
 def check_window(t, q, dq, tau) -> tuple[np.ndarray, ...]:

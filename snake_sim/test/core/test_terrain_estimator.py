@@ -18,6 +18,7 @@ from snake_sim.core.servo import ServoModel
 from snake_sim.core.terrain import (
     FrictionEstimate,
     JointStateWindow,
+    OdometryChain,
     estimate_status,
     estimate_viscous_friction,
     model_odometry,
@@ -30,15 +31,21 @@ WINDOW_S = 8.0          # s, 3.8 gait periods; the first 1 s is the estimator's 
 SAMPLE_EVERY = 10       # 1 kHz physics -> 100 Hz joint states
 
 
-def joint_states(surface: str, gait: SerpenoidParams = GAIT):
-    """(t s, q rad, dq rad/s, tau N*m) at 100 Hz of a servo-mode run on ``surface``."""
+def servo_run(surface: str, gait: SerpenoidParams, duration_s: float):
+    """(the 1 kHz trajectory, (t s, q rad, dq rad/s, tau N*m) at 100 Hz) of a servo-mode
+    run on ``surface``."""
     ground = DESCRIPTION.surface(surface)
     run = simulate(MODEL, FrictionModel(c_t=ground.c_t, c_n=ground.c_n), gait,
-                   duration=WINDOW_S, dt=1e-3, mode='servo',
+                   duration=duration_s, dt=1e-3, mode='servo',
                    servo=ServoModel.from_description(DESCRIPTION), record=True)
     every = slice(0, None, SAMPLE_EVERY)
-    return tuple(run.trajectory[key][every] for key in
-                 ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+    return run.trajectory, tuple(run.trajectory[key][every] for key in
+                                 ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+
+
+def joint_states(surface: str, gait: SerpenoidParams = GAIT):
+    """(t s, q rad, dq rad/s, tau N*m) at 100 Hz of a servo-mode run on ``surface``."""
+    return servo_run(surface, gait, WINDOW_S)[1]
 
 
 @pytest.fixture(scope='module', params=['paper_efficient', 'low_ratio', 'paper_fig3'])
@@ -100,38 +107,37 @@ def pose_at(times, theta, x, y, when):
     return np.array([np.interp(when, times, v) for v in (theta, x, y)])
 
 
+def crawl_against_truth(truth, gait, times, theta, x, y, start=2.0):
+    """(true move m (2,), odometry's move m (2,), heading drift rad) over the whole gait
+    periods from ``start`` s on (the predicted base starts from rest) to the odometry's
+    end, the odometry's move in the frame of the true pose at ``start``."""
+    end = start + np.floor((times[-1] - start) * gait.omega / (2 * np.pi)) * \
+        2 * np.pi / gait.omega
+    true_pose = [pose_at(truth['t'], truth['base_heading'], truth['base_x'], truth['base_y'], w)
+                 for w in (start, end)]
+    odom_pose = [pose_at(times, theta, x, y, w) for w in (start, end)]
+    turn = true_pose[0][0] - odom_pose[0][0]
+    rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    drift = abs((odom_pose[1][0] - odom_pose[0][0]) - (true_pose[1][0] - true_pose[0][0]))
+    return (true_pose[1][1:] - true_pose[0][1:],
+            rotation @ (odom_pose[1][1:] - odom_pose[0][1:]), drift)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('gamma', [0.0, 0.2], ids=['straight', 'turning'])
 def test_model_odometry_on_the_estimated_ground_follows_the_simulated_body(gamma):
     gait = SerpenoidParams(alpha=0.5, beta=0.8, gamma=gamma, omega=3.0)
-    ground = DESCRIPTION.surface('paper_efficient')
-    run = simulate(MODEL, FrictionModel(c_t=ground.c_t, c_n=ground.c_n), gait, duration=12.0,
-                   dt=1e-3, mode='servo', servo=ServoModel.from_description(DESCRIPTION),
-                   record=True)
-    truth = run.trajectory
-    t, q, dq, tau = (truth[k][::SAMPLE_EVERY] for k in
-                     ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+    truth, (t, q, dq, tau) = servo_run('paper_efficient', gait, 12.0)
     found = estimate_viscous_friction(MODEL, t, q, dq, tau)
     odometry = model_odometry(MODEL, FrictionModel(c_t=found.c_t, c_n=found.c_n), t, q, dq)
 
-    # From 2 s on (the predicted base starts from rest), over whole gait periods, in the
-    # frame of the true pose at 2 s: net displacement (speed) and heading change.
-    start = 2.0
-    end = start + np.floor((t[-1] - start) * gait.omega / (2 * np.pi)) * 2 * np.pi / gait.omega
-    true_pose = [pose_at(truth['t'], truth['base_heading'], truth['base_x'], truth['base_y'], w)
-                 for w in (start, end)]
-    odom_pose = [pose_at(odometry.t, odometry.theta, odometry.x, odometry.y, w)
-                 for w in (start, end)]
-    turn = true_pose[0][0] - odom_pose[0][0]
-    rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
-    true_move = true_pose[1][1:] - true_pose[0][1:]
-    odom_move = rotation @ (odom_pose[1][1:] - odom_pose[0][1:])
+    true_move, odom_move, drift = crawl_against_truth(truth, gait, odometry.t, odometry.theta,
+                                                      odometry.x, odometry.y)
     travelled = np.linalg.norm(true_move)
     assert travelled > 0.1                                   # it got somewhere
     assert np.linalg.norm(odom_move) == pytest.approx(travelled, rel=0.03)
     assert np.linalg.norm(odom_move - true_move) < 0.03 * travelled
-    drift_deg = np.degrees(abs((odom_pose[1][0] - odom_pose[0][0])
-                               - (true_pose[1][0] - true_pose[0][0])))
+    drift_deg = np.degrees(drift)
     print(f"odometry {gamma}: distance error {np.linalg.norm(odom_move) / travelled - 1:+.4f}, "
           f"position error {np.linalg.norm(odom_move - true_move) / travelled:.4f}, "
           f"heading drift {drift_deg / travelled:.3f} deg/m over {travelled:.3f} m")
@@ -165,3 +171,34 @@ def test_the_status_says_why_there_is_no_good_estimate():
     assert estimate_status(good, None)[0] == 'ok'
     poor = FrictionEstimate(1.0, 10.0, 0.01, 0.01, 0.5, 0.01, 500, 9, True, 'ok')
     assert estimate_status(poor, None)[0] == 'poor fit'
+
+
+@pytest.mark.slow
+def test_chained_model_odometry_of_overlapping_windows_follows_the_simulated_body():
+    # What terrain_estimator publishes on /odom/model: every 2 s, the model odometry of
+    # the last 8 s on the ground just estimated, joined to what went out before.
+    gait = SerpenoidParams(alpha=0.5, beta=0.8, gamma=0.2, omega=3.0)
+    truth, (t, q, dq, tau) = servo_run('paper_efficient', gait, 20.0)
+    chain = OdometryChain(sample_s=0.05, burn_in_s=1.0)
+    published = []
+    for end in np.arange(WINDOW_S, t[-1] + 1e-9, 2.0):
+        window = (t > end - WINDOW_S - 1e-9) & (t <= end + 1e-9)
+        found = estimate_viscous_friction(MODEL, *(x[window] for x in (t, q, dq, tau)))
+        published.append(chain.extend(model_odometry(
+            MODEL, FrictionModel(c_t=found.c_t, c_n=found.c_n), t[window], q[window],
+            dq[window])))
+    samples = np.concatenate(published)
+    assert np.all(np.diff(samples[:, 0]) > 0) and chain.restarts == 0
+    assert np.allclose(np.diff(samples[:, 0]), 0.05)          # one track, no seams in time
+    # No jump at the seams: a step between samples is what the speed makes of 50 ms.
+    steps = np.hypot(*np.diff(samples[:, 1:3], axis=0).T)
+    assert steps.max() < 3 * np.median(steps)
+    true_move, odom_move, drift = crawl_against_truth(truth, gait, *samples[:, [0, 3, 1, 2]].T)
+    travelled = np.linalg.norm(true_move)
+    drift_deg = np.degrees(drift)
+    print(f'chained odometry over {travelled:.3f} m: distance error '
+          f'{np.linalg.norm(odom_move) / travelled - 1:+.4f}, heading drift '
+          f'{drift_deg / travelled:.3f} deg/m')
+    assert travelled > 0.2
+    assert np.linalg.norm(odom_move) == pytest.approx(travelled, rel=0.03)
+    assert drift_deg / travelled < 5.0, drift_deg
