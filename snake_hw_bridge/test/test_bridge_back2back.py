@@ -278,11 +278,14 @@ class BridgeBackToBack:
         previous, previous_s = np.zeros(N_JOINTS), start
         for (q_sent, dq_sent), t in zip(sent, cycle_times):
             q, dq = trajectory.sample(t)
-            q, dq, slewed = limiter.apply(q, dq, previous, step_dt(t - previous_s, rig.period_s))
+            dt = step_dt(t - previous_s, rig.period_s)
+            q, dq, slewed = limiter.apply(q, dq, previous, dt)
             # A slewed setpoint is the previous one (as sent: rounded) plus the step, so
-            # it may be off by two DBC half-steps (a loaded machine's late cycles slew).
+            # it may be off by two DBC half-steps (a loaded machine's late cycles slew),
+            # and the last step of a slew carries the velocity that covers the rest in
+            # dt: off by that rounding over dt.
             np.testing.assert_allclose(q_sent, q, atol=1.1e-4 if slewed else 0.6e-4)
-            np.testing.assert_allclose(dq_sent, dq, atol=0.6e-3)
+            np.testing.assert_allclose(dq_sent, dq, atol=0.6e-3 + (1.1e-4 / dt if slewed else 0))
             previous, previous_s = q_sent, t
         assert np.ptp(np.array([q for q, _ in sent]), axis=0).max() > 0.2   # it moved
 
@@ -321,12 +324,21 @@ class BridgeBackToBack:
     def test_one_joint_state_per_sync_whose_work_is_the_bodys(self, make_rig):
         # The energy monitor's rule (mean torque times displacement per interval, the
         # DBC's FEEDBACK semantics) over the bridge's joint states, one per SYNC,
-        # against the emulated servos' own work over the same cycles.
+        # against the emulated servos' own work between the same two SYNCs.
         rig = reporting(make_rig(STREAMING))
+        sampled = []       # (SYNC counter, J): the servos' work when each SYNC was answered
+        on_sync = rig.emulator._on_sync
+
+        def answering(counter, now):
+            on_sync(counter, now)
+            sampled.append((counter, rig.emulator.servos.work_j))
+        rig.emulator._on_sync = answering
+
+        def work_at(echo):
+            return next(w for c, w in reversed(sampled) if c == echo)
         times, q, dq = ramped_gait(duration_s=rig.scaled(3.0))
         start = time.monotonic()
         rig.bridge.set_trajectory(NAMES, times, q, dq, start, start)
-        servos = rig.emulator.servos
 
         states = []
 
@@ -338,23 +350,23 @@ class BridgeBackToBack:
             return done
         assert rig.run_until(taken_for_cycles(len(rig.cycle_times)), WAIT_S)   # past the ramp
         del states[:-1]
-        syncs, work, body_time = rig.bridge.last_sync, servos.work_j, servos.time_s
         assert rig.run_until(taken_for_cycles(len(rig.cycle_times)), WAIT_S)
         states = states[1:]
-        work, body_time = servos.work_j - work, servos.time_s - body_time
         stamps = np.array([s.stamp_s for s in states])
-        assert np.all(np.diff(stamps) > 0)
-        # every SYNC since, bar the last few not yet answered by all (RECENT_FEEDBACK)
-        assert 0 <= (rig.bridge.last_sync - syncs) % 256 - len(states) <= 4, len(states)
+        assert len(stamps) >= 90, len(stamps)
+        # one joint state per SYNC, none skipped, stamped with the cycle that sent it
+        cycles = np.array(rig.cycle_times)
+        first = int(np.searchsorted(cycles, stamps[0]))
+        np.testing.assert_array_equal(stamps, cycles[first:first + len(stamps)])
         joint_work, _ = interval_work(stamps, np.array([s.positions for s in states]),
                                       np.array([s.efforts for s in states]),
                                       stamps[0], stamps[-1])
-        assert work > 0.05 * body_time       # the load takes power
+        work = work_at(states[-1].sync_echo) - work_at(states[0].sync_echo)
+        assert work > 0.05 * (stamps[-1] - stamps[0])       # the load takes power
         if rig.time_scale == 1.0:
             # (A period stretched for the VM holds a whole servo response per interval:
             # the product of interval means is no longer the mean of the product.)
-            assert joint_work.sum() / (stamps[-1] - stamps[0]) == \
-                pytest.approx(work / body_time, rel=0.05)
+            assert joint_work.sum() == pytest.approx(work, rel=0.05)
 
     def test_all_modules_report_and_diagnostics_are_ok(self, make_rig):
         rig = reporting(make_rig(PATIENT))

@@ -101,8 +101,8 @@ def test_the_energy_monitor_measures_speed_through_the_can_bridge_on_the_hil_odo
     assert (first.header.frame_id, first.child_frame_id) == (interface.ODOM_FRAME,
                                                              interface.BASE_FRAME)
     speed = float(statuses[MONITOR_STATUS]['speed'])
-    # The bridge's 100 Hz setpoints, linear between the gait's points, against the
-    # simulator's 1 kHz Hermite reference: the same snake within a few per cent.
+    # The bridge's 200 Hz setpoints against the simulator's 1 kHz reference, both cubic
+    # Hermite between the gait's points: the same snake within a few per cent.
     assert speed == pytest.approx(SIM_SPEED, rel=0.05), statuses[MONITOR_STATUS]
     # The power the monitor measures from the joint states against the body's own
     # account over the same window (its diagnostics every 0.5 s bracket the window):

@@ -57,9 +57,9 @@ _PARAMETER_HELP = {
     'publish_rate_hz': 'Hz (simulated), /joint_states and /odom rate; divides physics_rate_hz',
     'markers_rate_hz': 'Hz (wall), /snake_markers rate, 0 = off; read-only',
     'diagnostics_rate_hz': 'Hz (wall), /diagnostics rate; read-only',
-    'surface': "surface name from the description, '' = its default; read-only",
-    'c_t': '1/s, tangential viscous coefficient, 0 = from the surface; read-only',
-    'c_n': '1/s, normal viscous coefficient, 0 = from the surface; read-only',
+    'surface': "surface name from the description, '' = its default; settable at run time",
+    'c_t': '1/s, tangential viscous coefficient, 0 = from the surface; settable at run time',
+    'c_n': '1/s, normal viscous coefficient, 0 = from the surface; settable at run time',
     'friction': 'viscous or coulomb; read-only',
     'paper_torque': "the paper's m L^2/3 friction torque instead of m L^2/12; read-only",
     'links': 'number of links, 0 = description; read-only',
@@ -155,8 +155,8 @@ class SimNode(Node):
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         try:
-            SimSettings.from_mapping(self._parameter_values(parameters))
-        except (ValueError, TypeError) as error:
+            SimSettings.from_mapping(self._parameter_values(parameters)).ground(self.robot)
+        except (ValueError, TypeError) as error:     # DescriptionError is a ValueError
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
@@ -164,6 +164,12 @@ class SimNode(Node):
         self.settings = SimSettings.from_mapping(self._parameter_values())
         self.pacer.set_real_time_factor(self.settings.real_time_factor)
         self.buffer.timeout_s = self.settings.command_timeout_s
+        ground = self.settings.ground(self.robot)
+        if ground != self.surface:
+            self.surface = ground
+            self.stepper.set_ground(ground)
+            self.get_logger().info(f'ground now {ground.name} (C_T {ground.c_t:g}, '
+                                   f'C_N {ground.c_n:g} 1/s) from sim time {self.sim_time:.3f} s')
 
     # -- inputs -----------------------------------------------------------
     @property

@@ -20,7 +20,7 @@ from snake_description.interface import DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC
 from snake_gait.core import SerpenoidParams
 from snake_sim.core.friction import FrictionModel
 from snake_sim.core.model import SnakeModel
-from snake_sim.core.rollout import simulate
+from snake_sim.core.rollout import joint_states_of, simulate
 from snake_sim.core.servo import ServoModel
 
 DESCRIPTION = load_description()
@@ -35,8 +35,7 @@ def recorded(surface: str, duration_s: float = 12.0):
                    SerpenoidParams(alpha=0.5, beta=0.8, gamma=0.0, omega=3.0),
                    duration=duration_s, dt=1e-3, mode='servo',
                    servo=ServoModel.from_description(DESCRIPTION), record=True)
-    return tuple(run.trajectory[k][::10] for k in
-                 ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+    return joint_states_of(run.trajectory, 10)
 
 
 def latest(statuses):
@@ -103,6 +102,46 @@ def test_the_node_estimates_the_ground_of_the_joint_states_it_hears(ros_node, la
     assert ros_node.spin_until(lambda: latest(statuses).get('state') == 'stale', 30)
     assert float(latest(statuses)['c_n']) == pytest.approx(20.0, rel=0.02)
     assert node.stop() == 0
+
+
+@pytest.mark.slow
+def test_the_estimate_follows_the_ground_the_simulator_is_put_on(ros_node, launch_node):
+    """sim_node's ground changed at run time (paper_efficient -> low_ratio -> C_T/C_N
+    0.3), the paper's gait from gait_node, terrain_estimator on the sim's joint states:
+    each new ground is found within 10 % in at most 5 gait periods of stamps."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    gait = {'alpha': 0.7, 'beta': 0.8, 'gamma': 0.0, 'omega': 1.856}
+    period_s = 2 * math.pi / gait['omega']
+    launch_node('snake_sim', 'sim_node', params={'surface': 'paper_efficient'})
+    launch_node('snake_gait', 'gait_node', params=gait)
+    launch_node('snake_sim', 'terrain_estimator', params={'window_s': 8.0, 'period_s': 2.0})
+    estimates = ros_node.collect(Float64MultiArray, '/terrain_estimator/friction')
+    stamps = []
+    ros_node.create_subscription(JointState, JOINT_STATES_TOPIC, lambda m: stamps.append(
+        m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), QoSProfile(
+            depth=200, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def found(c_t, c_n):
+        return lambda: bool(estimates) and \
+            estimates[-1].data[0] == pytest.approx(c_t, rel=0.10) and \
+            estimates[-1].data[1] == pytest.approx(c_n, rel=0.10)
+    start = DESCRIPTION.surface('paper_efficient')
+    assert ros_node.spin_until(found(start.c_t, start.c_n), 120), estimates[-1:]
+    low = DESCRIPTION.surface('low_ratio')
+    for change, (c_t, c_n) in (({'surface': 'low_ratio'}, (low.c_t, low.c_n)),
+                               ({'c_t': 3.0, 'c_n': 10.0}, (3.0, 10.0))):
+        answer = ros_node.call(SetParameters, '/sim_node/set_parameters', SetParameters.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in change.items()]))
+        assert all(r.successful for r in answer.results), answer
+        changed_at = stamps[-1]
+        assert ros_node.spin_until(found(c_t, c_n), 120), (change, estimates[-1].data)
+        periods = (stamps[-1] - changed_at) / period_s
+        print(f'ground {change}: found C_T {estimates[-1].data[0]:.4g}, C_N '
+              f'{estimates[-1].data[1]:.4g} 1/s (true {c_t:g}, {c_n:g}) '
+              f'{periods:.1f} gait periods after the change')
+        assert periods <= 5.0
 
 
 @pytest.mark.parametrize('param, value, message', [

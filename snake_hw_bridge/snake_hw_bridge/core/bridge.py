@@ -115,7 +115,10 @@ class BridgeSettings:
         return 1.0 / self.control_rate_hz
 
 
-RECENT_FEEDBACK = 4     # FEEDBACK records kept per module, by the SYNC they answer
+# FEEDBACK records kept per module, by the SYNC they answer: answers may come that many
+# SYNCs late (a loaded emulator or bus) and still make a set; a silent module holds the
+# sets back that long (80 ms at 200 Hz) before the latest of each is published instead.
+RECENT_FEEDBACK = 16
 
 
 @dataclasses.dataclass
@@ -185,6 +188,7 @@ class JointStateSample:
     positions: np.ndarray     # rad, NaN for a joint never heard from
     velocities: np.ndarray    # rad/s
     efforts: np.ndarray       # N*m
+    sync_echo: int = -1       # the SYNC counter all its joints answer; -1: latest of each
 
 
 class BridgeCore(ClosedOnExit):
@@ -627,7 +631,7 @@ class BridgeCore(ClosedOnExit):
                 q[k], dq[k], tau[k] = record.position, record.velocity, record.torque
                 sampled_s = self._sync_sent_s[record.sync_echo]
                 stamp = max(stamp, sampled_s if sampled_s > -math.inf else module.feedback_s)
-        return JointStateSample(stamp, q, dq, tau)
+        return JointStateSample(stamp, q, dq, tau, -1 if echo is None else echo)
 
     def diagnostics(self, now_s: float) -> list[DiagnosticItem]:
         """The bridge, the bus and every module, as diagnostic records.

@@ -16,14 +16,16 @@ def traj(names=NAMES, times=(0.0, 1.0), positions=((0, 0, 0), (1, 2, 3)), veloci
                            [list(v) for v in velocities], start, NAMES)
 
 
-def test_sampling_interpolates_linearly_and_holds_after_the_end():
+def test_without_velocities_sampling_is_linear_and_holds_after_the_end():
     t = traj(times=(0.0, 0.5, 1.0), positions=((0, 0, 0), (1, -1, 2), (1, 1, 1)))
     for u in np.linspace(0.0, 1.0, 23):
         q, dq = t.sample(10.0 + u)
         for j in range(3):
             assert q[j] == pytest.approx(np.interp(u, t.times_s, t.positions[:, j]))
     q, dq = t.sample(10.25)
-    np.testing.assert_allclose(dq, [2, -2, 4])      # slope of the segment
+    # the velocity between the points' slopes (np.gradient: [2, -2, 4] at the first
+    # point, [1, 1, 1] at the second), as the simulator samples it (one rule)
+    np.testing.assert_allclose(dq, [1.5, -0.5, 2.5])
     q, dq = t.sample(50.0)
     np.testing.assert_allclose(q, [1, 1, 1])
     np.testing.assert_array_equal(dq, 0.0)
@@ -31,9 +33,15 @@ def test_sampling_interpolates_linearly_and_holds_after_the_end():
     np.testing.assert_allclose(q, [0, 0, 0])
 
 
-def test_given_velocities_are_interpolated():
+def test_given_velocities_make_a_cubic_hermite_segment():
     t = traj(velocities=((1, 1, 1), (3, 3, 3)))
-    np.testing.assert_allclose(t.sample(10.5)[1], [2, 2, 2])
+    # q(1/2) = (q0 + q1)/2 + (v0 - v1)/8, dq(1/2) = 3/2 (q1 - q0) - (v0 + v1)/4 (h = 1 s)
+    q, dq = t.sample(10.5)
+    np.testing.assert_allclose(q, np.array([1, 2, 3]) / 2 - 0.25)
+    np.testing.assert_allclose(dq, 1.5 * np.array([1, 2, 3]) - 1.0)
+    # continuous in position and velocity at the points
+    np.testing.assert_allclose(t.sample(10.0 + 1e-9)[1], [1, 1, 1], atol=1e-6)
+    np.testing.assert_allclose(t.sample(11.0 - 1e-9)[1], [3, 3, 3], atol=1e-6)
 
 
 def test_joint_order_follows_the_description():

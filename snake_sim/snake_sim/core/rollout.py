@@ -358,6 +358,20 @@ def rollout_batch(description, params_array, surface, duration: float, dt: float
     return summary
 
 
+def joint_states_of(trajectory: dict, every: int) -> tuple[np.ndarray, ...]:
+    """(t s, q rad, dq rad/s, tau N*m) of a recorded fixed-step run (``simulate(...,
+    record=True).trajectory``) as sim_node publishes its /joint_states: every
+    ``every``-th step, the positions at that step, the velocities and torques averaged
+    over the ``every`` steps before it (the first sample: its own values;
+    :mod:`snake_description.interval_means`)."""
+    def means(per_step):
+        sums = np.cumsum(np.asarray(per_step, dtype=float), axis=0)[::every]
+        return np.concatenate((np.asarray(per_step[:1], dtype=float),
+                               np.diff(sums, axis=0) / every))
+    return (np.asarray(trajectory['t'])[::every], np.asarray(trajectory['joint_positions'])[::every],
+            means(trajectory['joint_velocities']), means(trajectory['joint_torques']))
+
+
 def _check_mode(mode: str, servo) -> None:
     if mode not in MODES:
         raise ValueError(f'mode must be one of {MODES}, got {mode!r}')

@@ -16,7 +16,9 @@ from .stepper import SnakeStepper
 
 # Parameters that can change while the node runs; the others shape the model
 # and are read-only (restart the node to change them).
-LIVE_PARAMETERS = ('real_time_factor', 'command_timeout_s', 'input_wait_s')
+LIVE_PARAMETERS = ('real_time_factor', 'command_timeout_s', 'input_wait_s',
+                   # the ground under the snake (a surface change at run time)
+                   'surface', 'c_t', 'c_n')
 
 
 @dataclasses.dataclass(frozen=True)

@@ -85,6 +85,14 @@ class SnakeStepper:
         self._workspace = ServoStepWorkspace(self.model, self.friction, self.servo, self.dt)
         self.reset()
 
+    def set_ground(self, surface) -> None:
+        """Put the snake on another ground now (a ``Surface``, as for the constructor), the
+        friction kind and torque convention kept; the state goes on from where it is."""
+        self.friction = dataclasses.replace(self.friction, c_t=surface.c_t, c_n=surface.c_n,
+                                            mu_t=surface.mu_t, mu_n=surface.mu_n)
+        self._workspace = ServoStepWorkspace(self.model, self.friction, self.servo, self.dt)
+        self._state = None
+
     @property
     def n_joints(self) -> int:
         return self.model.n_joints

@@ -36,7 +36,7 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import interpolate, optimize
+from scipy import integrate, interpolate, optimize
 
 from . import kinematic
 from .friction import FrictionModel
@@ -69,13 +69,19 @@ class FrictionEstimate:
 
 class JointMotion:
     """The measured joint motion on the model's half-step grid: psi, dpsi, ddpsi (link
-    headings relative to link 1, and their rates) from a Hermite spline through q, dq."""
+    headings relative to link 1, and their rates) from a cubic spline through q.
+
+    Through the positions alone: /joint_states' velocities are means over the interval
+    before each stamp (:mod:`snake_description.interval_means`), and a Hermite spline
+    that took them for the slopes at the stamps had accelerations wrong by ~3x the true
+    ones at 100 Hz (the fit's R^2 went to -108 on the simulator's own joint states).
+    ``dq`` is accepted and ignored (the window's check still looks at it)."""
 
     def __init__(self, t, q, dq, step_s: float = MODEL_STEP_S):
         self.step_s = step_s
         self.steps = int(math.floor((t[-1] - t[0]) / step_s + 1e-9))
         self.grid = t[0] + 0.5 * step_s * np.arange(2 * self.steps + 1)
-        spline = interpolate.CubicHermiteSpline(t, q, dq, axis=0)
+        spline = interpolate.CubicSpline(t, q, axis=0)
         self.psi, self.dpsi, self.ddpsi = (kinematic.relative_headings(spline(self.grid, k))
                                            for k in range(3))
         self.joint_acceleration = spline(self.grid[::2], 2)
@@ -218,6 +224,7 @@ def estimate_viscous_friction(model, t, q, dq, tau, *, initial=(1.0, 10.0),
     step_times = motion.grid[::2]
     fitted = t >= t[0] + burn_in_s
     fitted &= t <= step_times[-1]
+    fitted[0] = False                 # a sample's effort is the mean since the one before
     if fitted.sum() < MIN_SAMPLES:
         raise ValueError(f'{int(fitted.sum())} samples after the {burn_in_s:g} s burn-in, '
                          f'need {MIN_SAMPLES}: a longer window')
@@ -230,9 +237,12 @@ def estimate_viscous_friction(model, t, q, dq, tau, *, initial=(1.0, 10.0),
         c_t, c_n = np.exp(log_c)
         torques = predicted_joint_torques(model, FrictionModel(c_t=float(c_t), c_n=float(c_n)),
                                           motion, rotor_inertia)
-        at_samples = np.column_stack([np.interp(t[fitted], step_times, torques[:, j])
-                                      for j in range(torques.shape[1])])
-        return (at_samples - measured).ravel()
+        # the model's torque averaged over each sample's interval, as the efforts are
+        integral = integrate.cumulative_trapezoid(torques, step_times, axis=0, initial=0.0)
+        ends = np.column_stack([np.interp(t, step_times, integral[:, j])
+                                for j in range(torques.shape[1])])
+        means = np.diff(ends, axis=0) / np.diff(t)[:, None]
+        return (means[fitted[1:]] - measured).ravel()
 
     low, high = np.log(C_BOUNDS)
     start = np.clip(np.log(np.asarray(initial, dtype=float)), low, high)

@@ -40,6 +40,7 @@ from typing import Sequence
 
 import numpy as np
 
+from snake_description import trajectory_sampling
 from snake_description.trajectory_rules import (  # noqa: F401  (MAX_TRAJECTORY_POINTS re-exported)
     MAX_TRAJECTORY_POINTS,
     SetpointLimiter,
@@ -213,11 +214,7 @@ class TrajectoryBuffer:
             q = np.vstack((np.clip(np.asarray(current_positions, dtype=float),
                                    -self.position_limit, self.position_limit), q))
             dq = np.vstack((np.zeros(self.n_joints), dq))
-        missing_dq = ~np.isfinite(dq)
-        if np.any(missing_dq):
-            slope = np.gradient(q, times, axis=0) if len(times) > 1 else np.zeros_like(q)
-            dq = np.where(missing_dq, slope, dq)
-        return _Points(times, q, dq, ~np.any(missing_dq, axis=1))
+        return _Points(times, q, *trajectory_sampling.with_slopes(times, q, dq))
 
     def sample(self, times, current_positions) -> ReferenceSample:
         """References at ``times`` (s, increasing, shape (k,)).
@@ -292,25 +289,7 @@ def _drop_before(points: _Points, t: float) -> _Points:
 
 
 def _interpolate(points: _Points, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities at ``times``, clamped at both ends (see the module doc).
-
-    Cubic Hermite basis written out (scipy's CubicHermiteSpline would be built
-    anew for every batch of a few samples).
-    """
-    if len(points.times) == 1:
-        return (np.repeat(points.positions, len(times), axis=0),
-                np.repeat(points.velocities, len(times), axis=0))
-    i = np.clip(np.searchsorted(points.times, times, side='right') - 1, 0, len(points.times) - 2)
-    h = (points.times[i + 1] - points.times[i])[:, None]
-    u = np.clip((times[:, None] - points.times[i][:, None]) / h, 0.0, 1.0)
-    q0, q1 = points.positions[i], points.positions[i + 1]
-    v0, v1 = points.velocities[i], points.velocities[i + 1]
-    linear_q = q0 + u * (q1 - q0)
-    linear_dq = v0 + u * (v1 - v0)
-    u2, u3 = u * u, u * u * u
-    hermite_q = ((2 * u3 - 3 * u2 + 1) * q0 + (u3 - 2 * u2 + u) * h * v0
-                 + (-2 * u3 + 3 * u2) * q1 + (u3 - u2) * h * v1)
-    hermite_dq = ((6 * u2 - 6 * u) * (q0 - q1) / h + (3 * u2 - 4 * u + 1) * v0
-                  + (3 * u2 - 2 * u) * v1)
-    cubic = (points.given[i] & points.given[i + 1])[:, None]
-    return np.where(cubic, hermite_q, linear_q), np.where(cubic, hermite_dq, linear_dq)
+    """Positions and velocities at ``times``, clamped at both ends (the shared rule,
+    :mod:`snake_description.trajectory_sampling`)."""
+    return trajectory_sampling.interpolate(points.times, points.positions, points.velocities,
+                                           points.given, times)

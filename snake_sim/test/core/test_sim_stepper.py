@@ -132,3 +132,24 @@ def test_bad_input_is_rejected():
         stepper.reset(base_pose=(0.0, 0.0))
     stepper.step(np.full(N_JOINTS, 0.2), np.zeros(N_JOINTS))
     assert stepper.state.t == pytest.approx(1e-3)
+
+
+def test_a_ground_changed_mid_run_takes_over_from_the_next_step_with_energy_balanced():
+    new_ground = DESCRIPTION.surface('low_ratio')
+    changed, kept = SnakeStepper(DESCRIPTION, SURFACE), SnakeStepper(DESCRIPTION, SURFACE)
+    for stepper in (changed, kept):
+        run(stepper, GAIT, 500)
+    changed.set_ground(new_ground)
+    assert (changed.friction.c_t, changed.friction.c_n) == (new_ground.c_t, new_ground.c_n)
+    assert changed.friction.kind == kept.friction.kind
+    np.testing.assert_array_equal(changed.state.base_pose, kept.state.base_pose)  # same state
+    kinetic, work, loss = changed.state.kinetic_energy, 0.0, 0.0
+    for k in range(501, 1501):
+        q, dq, _ = serpenoid(k * changed.dt, GAIT, N_JOINTS)
+        for stepper in (changed, kept):
+            stepper.step(q, dq)
+        work += changed.state.power_in * changed.dt
+        loss += changed.state.power_loss * changed.dt
+    # The other ground moves the body otherwise; the energy still balances on it.
+    assert np.linalg.norm(changed.state.base_pose[:2] - kept.state.base_pose[:2]) > 1e-3
+    assert work == pytest.approx(loss + changed.state.kinetic_energy - kinetic, rel=5e-3)

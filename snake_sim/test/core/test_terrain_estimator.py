@@ -1,7 +1,8 @@
 """The friction estimator against recorded simulator runs of known grounds.
 
-The data are what /joint_states would carry (positions, velocities, efforts at 100 Hz)
-from the servo-mode simulator (PD servos tracking a serpenoid; Störmer-Verlet at
+The data are what /joint_states carries (positions at 100 Hz, velocities and efforts
+the means over the 10 physics steps before each sample, as sim_node publishes them:
+``joint_states_of``) from the servo-mode simulator (PD servos tracking a serpenoid; Störmer-Verlet at
 1 kHz); the estimator predicts the torques through the kinematic mode's RK4 on a
 2 ms grid from a spline of the samples, so the two agree only when the ground is the
 one the data came from.
@@ -13,7 +14,7 @@ from snake_description.description import load_description
 from snake_gait.core import SerpenoidParams
 from snake_sim.core.friction import FrictionModel
 from snake_sim.core.model import SnakeModel
-from snake_sim.core.rollout import simulate
+from snake_sim.core.rollout import joint_states_of, simulate
 from snake_sim.core.servo import ServoModel
 from snake_sim.core.terrain import (
     FrictionEstimate,
@@ -38,9 +39,7 @@ def servo_run(surface: str, gait: SerpenoidParams, duration_s: float):
     run = simulate(MODEL, FrictionModel(c_t=ground.c_t, c_n=ground.c_n), gait,
                    duration=duration_s, dt=1e-3, mode='servo',
                    servo=ServoModel.from_description(DESCRIPTION), record=True)
-    every = slice(0, None, SAMPLE_EVERY)
-    return run.trajectory, tuple(run.trajectory[key][every] for key in
-                                 ('t', 'joint_positions', 'joint_velocities', 'joint_torques'))
+    return run.trajectory, joint_states_of(run.trajectory, SAMPLE_EVERY)
 
 
 def joint_states(surface: str, gait: SerpenoidParams = GAIT):
