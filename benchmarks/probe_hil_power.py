@@ -81,7 +81,7 @@ def main() -> None:
             since = states[-1].stamp_s if states else -np.inf
             states.extend(rig.bridge.joint_states_since(since))
             now = time.monotonic()
-            body_work.append((now, body.work_j, body.time_s))
+            body_work.append((now, body.interval_means.work_j, body.interval_means.time_s))
             return now - start > args.seconds
         rig.run_until(sample, args.seconds + 15.0)
     for hog in hogs:

@@ -10,10 +10,11 @@ of an interval as its mean effort times the displacement between its end positio
 
 Why means: within a control cycle the servo torque swings with the age of the
 reference (a late SYNC's frozen reference, the jump when the next setpoint lands),
-and the state at each SYNC is one phase of that swing. Through the CAN bridge on a
-loaded host the mean of the sampled tau*dq came out at 0.21-0.26 W where the
-hardware-in-the-loop body took 0.32 W; with interval means, one message per SYNC
-and the displacement rule, 0.321 W (``benchmarks/probe_hil_power.py``).
+and the state at each SYNC is one phase of that swing. Through the CAN bridge the
+energy monitor measured 0.126 W from sampled tau*dq where the hardware-in-the-loop
+body took 0.32 W; with interval means, one message per SYNC and the displacement
+rule, within 0.3 % of the body (``snake_hw_bridge/test/test_bridge_hil_node.py``,
+``benchmarks/probe_hil_power.py``).
 """
 from __future__ import annotations
 
@@ -22,9 +23,13 @@ import numpy as np
 
 class IntervalMeans:
     """Running means of ``n`` joints' velocity (rad/s) and effort (N*m) over the steps
-    added since the last :meth:`take`."""
+    added since the last :meth:`take`; ``work_j`` (J, sum over the steps of h * effort .
+    velocity) and ``time_s`` (s) over every step ever added: the body's own account of
+    its input work, the ground truth a power measurement is checked against."""
 
     def __init__(self, n: int):
+        self.work_j = 0.0
+        self.time_s = 0.0
         self._duration_s = 0.0
         self._velocity = np.zeros(n)     # rad, integral of the velocity
         self._effort = np.zeros(n)       # N*m*s, integral of the effort
@@ -32,9 +37,12 @@ class IntervalMeans:
 
     def add(self, h: float, velocity, effort) -> None:
         """One integration step of ``h`` s that ended at ``velocity`` and ``effort``."""
+        velocity, effort = np.asarray(velocity, dtype=float), np.asarray(effort, dtype=float)
+        self.work_j += h * float(np.dot(effort, velocity))
+        self.time_s += h
         self._duration_s += h
-        self._velocity += h * np.asarray(velocity, dtype=float)
-        self._effort += h * np.asarray(effort, dtype=float)
+        self._velocity += h * velocity
+        self._effort += h * effort
 
     def take(self) -> tuple[np.ndarray, np.ndarray]:
         """(rad/s, N*m) means since the previous call, which starts a new interval; the

@@ -331,7 +331,7 @@ class BridgeBackToBack:
 
         def answering(counter, now):
             on_sync(counter, now)
-            sampled.append((counter, rig.emulator.servos.work_j))
+            sampled.append((counter, rig.emulator.servos.interval_means.work_j))
         rig.emulator._on_sync = answering
 
         def work_at(echo):

@@ -55,6 +55,8 @@ class DynamicsBody(JointBody):
         self._unstepped_s = 0.0
         self._read_state()
         self.hold_q = np.array(self.q)
+        # The stepper accounts every physics step itself (what sim_node publishes too).
+        self.interval_means = stepper.interval_means
         self.summary = (f'dynamics: the joints of one simulated snake (snake_sim SnakeStepper, '
                         f'servo mode) on {surface_name}, {1.0 / self.dt:g} Hz physics')
 
@@ -88,8 +90,6 @@ class DynamicsBody(JointBody):
         for _ in range(steps):
             q_ref, dq_ref = self._aged_reference(self.dt)
             self.stepper.step(np.where(driving, q_ref, self.hold_q), np.where(driving, dq_ref, 0.0))
-            state = self.stepper.state
-            self._integrated(self.dt, state.joint_velocities, state.joint_efforts)
         self.steps += steps
         self._read_state()
 

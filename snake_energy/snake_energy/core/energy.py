@@ -365,7 +365,7 @@ class RollingEnergyMonitor:
             raise ValueError(f'q, dq, tau lengths differ: {len(sample[1])}, {len(sample[2])}, '
                              f'{len(sample[3])}')
         if self._joints:
-            last_t, _, last_dq, _ = self._joints[-1]
+            last_t, last_q, last_dq, _ = self._joints[-1]
             if sample[0] < last_t:
                 # A restarted source (sim reset, bag replay): start again.
                 self.reset()
@@ -376,7 +376,7 @@ class RollingEnergyMonitor:
                 raise ValueError(f'{len(sample[2])} joints after {len(last_dq)}')
             else:
                 # Mean effort times displacement over the interval (figures.interval_work).
-                self.work_total += float(np.dot(sample[3], sample[1] - self._joints[-1][1]))
+                self.work_total += float(np.dot(sample[3], sample[1] - last_q))
         self._joints.append(sample)
         self.samples_total += 1
         self._trim(self._joints, sample[0])

@@ -392,8 +392,8 @@ class EmulatorCore(ClosedOnExit):
         """How late the emulator answers SYNC (the firmware's answer is immediate)."""
         lat = sorted(self.latencies_s)
         # The body's own account of its input work: what /joint_states' power should average to.
-        body = [('body_work_j', f'{self.servos.work_j:.6f}'),
-                ('body_time_s', f'{self.servos.time_s:.6f}')]
+        account = self.servos.interval_means
+        body = [('body_work_j', f'{account.work_j:.6f}'), ('body_time_s', f'{account.time_s:.6f}')]
         if not lat:
             return item('module emulator', Level.OK, 'no SYNC answered yet', 'emulator',
                         [('answer_latency_window', 0), *body])

@@ -82,14 +82,13 @@ class JointBody(abc.ABC):
     State ``q`` (rad), ``dq`` (rad/s), ``tau`` (N*m, the motor torque of the last
     step), joint order. Per joint: the last setpoint ``q_ref``/``dq_ref`` and its age,
     and the ``drive`` mode. Subclasses integrate the body in :meth:`advance`, pass
-    every integration step to :meth:`_integrated`, and say what they are in
+    every integration step to ``interval_means.add``, and say what they are in
     ``summary`` (one line, for the log).
 
     What FEEDBACK reports: ``interval_means``, the velocity and torque averaged over
-    the time since the previous SYNC (:mod:`snake_description.interval_means` says why).
-    ``work_j`` (J) is the motors' input work on the body, the integral of sum(tau*dq)
-    over every step, ``time_s`` (s) the time integrated: the ground truth a power
-    measurement through the bus is checked against.
+    the time since the previous SYNC (:mod:`snake_description.interval_means` says why);
+    its ``work_j`` and ``time_s`` are the motors' input work on the body and the time
+    integrated, the ground truth a power measurement through the bus is checked against.
     """
 
     summary: str
@@ -103,15 +102,7 @@ class JointBody(abc.ABC):
         self.dq_ref = np.zeros(n)       # rad/s
         self.ref_age = np.zeros(n)      # s since the last setpoint
         self.drive = np.full(n, Drive.LIMP, dtype=int)
-        self.work_j = 0.0
-        self.time_s = 0.0
         self.interval_means = IntervalMeans(n)
-
-    def _integrated(self, h: float, dq: np.ndarray, tau: np.ndarray) -> None:
-        """Account one integration step of ``h`` s ending at velocity dq and torque tau."""
-        self.work_j += h * float(np.dot(tau, dq))
-        self.time_s += h
-        self.interval_means.add(h, dq, tau)
 
     def set_reference(self, index, q_ref, dq_ref) -> None:
         self.q_ref[index], self.dq_ref[index], self.ref_age[index] = q_ref, dq_ref, 0.0
@@ -178,4 +169,4 @@ class ServoBank(JointBody):
             self.q = np.clip(q, -p.position_limit, p.position_limit)
             self.dq = np.where(at_stop, 0.0, dq)
             self.tau = tau
-            self._integrated(h, self.dq, tau)
+            self.interval_means.add(h, self.dq, tau)

@@ -58,6 +58,8 @@ def test_the_ground_the_data_came_from_is_found(recorded):
     truth = DESCRIPTION.surface(surface)
     # The search starts from the default ground, not from the answer.
     found = estimate_viscous_friction(MODEL, t, q, dq, tau, initial=(1.0, 10.0))
+    print(f'{surface}: C_T {found.c_t / truth.c_t - 1:+.2%}, C_N {found.c_n / truth.c_n - 1:+.2%}'
+          f', R^2 {found.r_squared:.6f}')
     assert found.success, found.message
     assert found.c_t == pytest.approx(truth.c_t, rel=0.02), found
     assert found.c_n == pytest.approx(truth.c_n, rel=0.02), found
