@@ -133,6 +133,22 @@ def test_demo_records_the_stack_and_reports_what_the_dynamics_core_predicts(ros_
                f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores\n{stdout}')
 
     t, q, dq, tau, com, heading, power_loss, kinetic, q_ref = offline_crawl(window_end + 0.05)
+    # The start (issue 12): from the gait's first move to the averaging window, P_in is
+    # what the ramp from straight explains, the dynamics core driven offline by the same
+    # ramp, and nothing before the gait moves. Measured: peak 2.533 W live, 2.532 W
+    # offline (steady 0.85 W); the sim once held its joints at 0 for 0.3-0.5 s after the
+    # reference moved, then jumped to catch up (20-25 W).
+    live_t = t_states - gait_start
+    live_power = np.array([np.dot(m.effort, m.velocity) for m in states])
+    ramp, offline_ramp = live_t <= window_start, t <= window_start
+    offline_power = np.sum(tau * dq, axis=1)
+    print(f'start: P_in peak {live_power[ramp].max():.3f} W live, '
+          f'{offline_power[offline_ramp].max():.3f} W offline')
+    assert np.abs(live_power[live_t < 0.0]).max(initial=0.0) < 1e-3, 'P_in before the gait moved'
+    assert live_power[ramp].max() == pytest.approx(offline_power[offline_ramp].max(), rel=0.05), \
+        f'the start\'s P_in peak is not the ramp\'s: {live_power[ramp].max():.3f} W live vs ' \
+        f'{offline_power[offline_ramp].max():.3f} W offline; {context}'
+    assert live_power[ramp].min() >= offline_power[offline_ramp].min() - 0.05, context
     keep = t >= window_start - 0.005
     offline = energy_figures(t[keep], dq[keep], tau[keep], period_s=PAPER_EFFICIENT_GAIT.period,
                              skip_periods=0, com_t=t[keep], com_xy=com[keep],

@@ -43,6 +43,16 @@ class JointLimits:
 
 
 @dataclasses.dataclass(frozen=True)
+class JointStop:
+    """The mechanical stop at +-JointLimits.position, as a contact spring-damper."""
+    stiffness: float  # N*m/rad past the stop
+    damping: float    # N*m*s/rad past the stop
+
+
+NO_STOP_FORCE = JointStop(0.0, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
 class ServoGains:
     kp: float             # N*m/rad
     kd: float             # N*m*s/rad
@@ -92,6 +102,7 @@ class SnakeDescription:
     default_surface: str
     source: str = '<memory>'
     gravity: float = STANDARD_GRAVITY   # m/s^2, downward (REP-103 -z)
+    stop: JointStop = NO_STOP_FORCE     # the loader always reads it from the YAML
 
     @property
     def n_joints(self) -> int:
@@ -186,6 +197,7 @@ def parse_description(data: Any, source: str = '<memory>') -> SnakeDescription:
         raise joints.error('names', 'joint names must be unique')
     limits = JointLimits(joints.positive('position_limit'), joints.positive('velocity_limit'),
                          joints.positive('torque_limit'))
+    stop = JointStop(joints.positive('stop_stiffness'), joints.non_negative('stop_damping'))
 
     servo = root.section('servo')
     gains = ServoGains(servo.positive('kp'), servo.non_negative('kd'),
@@ -224,7 +236,7 @@ def parse_description(data: Any, source: str = '<memory>') -> SnakeDescription:
         robot_name=root.str('robot_name'), n_links=n_links, link=link,
         joint_names=tuple(names), limits=limits, servo=gains, can=can_spec,
         gait=gait_defaults, surfaces=surfaces, default_surface=default_surface, source=source,
-        gravity=gravity)
+        gravity=gravity, stop=stop)
 
 
 def _check_pos(key: str, value: Any) -> float:

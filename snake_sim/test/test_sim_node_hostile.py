@@ -1,14 +1,13 @@
 """Hostile trajectories to a sim_node process: refused like the bridge refuses them, or
 limited like the bridge limits its setpoints (snake_description.trajectory_rules).
 
-The joint stop is not (yet) a torque in the dynamics: the reference is held inside
-``joints.position_limit`` and each sample moves at most ``velocity_limit`` x its
-time step, so the servo approaches the stop at most at the velocity limit; what
-is left is how far the joints pass a reference that stops at the limit,
-``STOP_MARGIN_RAD``. Measured: 1.758 rad (0.19 rad past the stop) when every joint
-is thrown from -3 to +3 rad at once (the coiling body drives the torque-saturated
-servos past their reference); the old sim reached 4.55 rad with 1e6 rad/s
-velocities. A stop torque in the servo dynamics would bring this down. Waits are on
+The reference is held inside ``joints.position_limit`` and each sample moves at most
+``velocity_limit`` x its time step; past the limit the mechanical stop (a contact
+spring-damper in the dynamics, description ``joints.stop_stiffness``) holds the joint.
+What is left is how far the stop gives, ``STOP_MARGIN_RAD``. Measured: 0.028-0.031 rad
+past it when every joint is thrown from -3 to +3 rad at once (the coiling body drives
+the torque-saturated servos into their stops); 0.19 rad without the stop, and the old
+sim reached 4.55 rad with 1e6 rad/s velocities. Waits are on
 conditions (message counts, diagnostics) with deadlines, never on time.
 """
 import numpy as np
@@ -27,8 +26,8 @@ NAMES = list(ROBOT.joint_names)
 LIMIT = ROBOT.limits.position
 VELOCITY_LIMIT = ROBOT.limits.velocity
 STATUS = 'snake_sim: sim_node'
-# rad past the stop /joint_states may show (measured 0.19, see the module doc).
-STOP_MARGIN_RAD = 0.25
+# rad past the stop /joint_states may show (measured 0.031, see the module doc).
+STOP_MARGIN_RAD = 0.05
 # The joints follow a reference ramp at the velocity limit with the servo's lag: a
 # joint may briefly exceed it by this fraction while it catches up.
 SPEED_MARGIN = 0.15
@@ -92,6 +91,7 @@ def test_huge_velocities_and_references_beyond_the_stop_stay_at_the_stop(rig):
     publisher.publish(trajectory([0.0, 0.5], [LIMIT, LIMIT], [VELOCITY_LIMIT, 0.0]))
     seen += spin_states(node, states, 80)
     q = positions(seen)
+    print(f'max |q| {np.abs(q).max():.4f} rad, {np.abs(q).max() - LIMIT:+.4f} rad past the stop')
     assert np.abs(q).max() <= LIMIT + STOP_MARGIN_RAD, np.abs(q).max()
     assert q.max() > LIMIT - 0.05 and q.min() < -LIMIT + 0.05     # the stop was reached
     assert node.spin_until(lambda: int(float(sim_values(diagnostics).get(

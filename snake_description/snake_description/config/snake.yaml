@@ -30,6 +30,12 @@ joints:
   position_limit: 1.5708   # rad, symmetric +/- (mechanical stop at 90 deg)
   velocity_limit: 6.0      # rad/s, servo no-load speed at the gear output
   torque_limit: 4.0        # N*m, servo continuous torque at the gear output
+  # The mechanical stop at +-position_limit, as the simulator models it: a contact
+  # spring-damper past the stop (snake_sim core/servo.py). 400 N*m/rad lets the
+  # full servo torque press 10 mrad into it; the damping is critical for one link's
+  # inertia (2*sqrt(400 * 4.17e-4) = 0.82), so contact neither rings nor bounces.
+  stop_stiffness: 400.0    # N*m/rad
+  stop_damping: 0.8        # N*m*s/rad
 
 servo:
   # PD servo model used by snake_sim's servo mode and the module emulator:

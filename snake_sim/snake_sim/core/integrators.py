@@ -145,6 +145,18 @@ def _active_set_solve(pd_a, pd_b, bounds, dphi, solve):
     return zd_new, tau
 
 
+def _with_stops(solve, servo, phi, dphi, dt):
+    """``solve(a, b)`` with the joint stops' mid-step torques (``ServoModel.stop_lines``) added
+    to the servo's: the stops act on the chain, but the returned servo torque is the servo's."""
+    stop_a, stop_b = servo.stop_lines(phi, dphi, dt)
+    if not stop_b.any():
+        return solve
+
+    def solve_with_stops(a, b):
+        return solve(a + stop_a, b + stop_b)
+    return solve_with_stops
+
+
 def _new_velocities(solve, matrix, momentum, joint_map, dt, a, b):
     """Solve the step with mid-step servo torques tau = a + b * dphi_new: ``(zd_new, dphi_new)``.
 
@@ -195,7 +207,8 @@ def servo_step(model, friction, servo, z, zd, q_ref, dq_ref, dt, *, q_start, dq_
 
     phi, dphi = np.diff(z[..., 2:], axis=-1), np.diff(zd[..., 2:], axis=-1)
     pd_a, pd_b = _mid_step_pd(servo, phi, dphi, 0.5 * (q_start + q_ref), 0.5 * (dq_start + dq_ref), dt)
-    zd_new, _ = _active_set_solve(pd_a, pd_b, _mid_step_bounds(servo, dphi), dphi, solve)
+    zd_new, _ = _active_set_solve(pd_a, pd_b, _mid_step_bounds(servo, dphi), dphi,
+                                  _with_stops(solve, servo, phi, dphi, dt))
     z_new = z_half + half * zd_new
     tau = servo.torque(np.diff(z_new[..., 2:], axis=-1), np.diff(zd_new[..., 2:], axis=-1), q_ref, dq_ref)
     return z_new, zd_new, tau
@@ -268,6 +281,7 @@ class ServoStepWorkspace:
         self._torque_impulse[2:] = self.dt * model.joint_map
         self._linear, self._post, sizes = self._linear_maps()
         self._torque_room = servo.torque_limit * (1.0 - _ENVELOPE_MARGIN)
+        self._stop_angle = servo.stop_angle
         # Work arrays, and views into them that stay valid.
         self._state = np.empty(self._linear.shape[1])
         self._state[-1] = 1.0
@@ -381,12 +395,12 @@ class ServoStepWorkspace:
         if info == 0:
             post = np.matmul(self._post, zd_new, out=self._post_rows)
             post += self._post_const
-            if np.abs(self._checks).max() < self._torque_room:
+            if np.abs(self._checks).max() < self._torque_room and self._stop_free(z, zd):
                 z_new = zd + zd_new
                 z_new *= self._half
                 z_new += z
                 return z_new, zd_new, post[3 * nj:4 * nj].copy()
-        # Some joint is at or near its envelope: the reference active-set pass.
+        # Some joint is at or near its envelope or a stop: the reference active-set pass.
         pd_a = self._post_const[:nj].copy()
         matrix = self._mass + self._matrix_rest
         momentum = self._right_hand_side(friction_torque) - self._torque_impulse @ pd_a
@@ -395,10 +409,17 @@ class ServoStepWorkspace:
 
         def solve(a, b):
             return _new_velocities(_cholesky_solve, matrix, momentum, self.model.joint_map, self.dt, a, b)
-        zd_new, _ = _active_set_solve(pd_a, self._pd_b, _mid_step_bounds(self.servo, dphi), dphi, solve)
+        zd_new, _ = _active_set_solve(pd_a, self._pd_b, _mid_step_bounds(self.servo, dphi), dphi,
+                                      _with_stops(solve, self.servo, np.diff(z[2:]), dphi, self.dt))
         z_new = z + self._half * (zd + zd_new)
         tau = self.servo.torque(np.diff(z_new[2:]), np.diff(zd_new[2:]), q_ref, dq_ref)
         return z_new, zd_new, tau
+
+    def _stop_free(self, z, zd) -> bool:
+        """No joint near a stop (skipped, 0 NumPy calls, without stops)."""
+        if self._stop_angle == np.inf:
+            return True
+        return self.servo.stop_free(np.diff(z[2:]), np.diff(zd[2:]), self.dt)
 
     def _right_hand_side(self, friction_torque):
         """A new array: ``(M_z - dt/2 K) zd - dt bias`` (+ Coulomb) plus the PD impulse of ``pd_a``."""
@@ -432,6 +453,7 @@ def _cholesky_solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 def servo_acceleration(model, friction, servo, z, zd, q_ref, dq_ref):
     """(zdd, tau, friction_power): the continuous servo-mode dynamics (explicit servo law), for scipy."""
     mass, force, friction_power = _terms(model, friction, servo, z, zd)
-    tau = servo.torque(np.diff(z[..., 2:], axis=-1), np.diff(zd[..., 2:], axis=-1), q_ref, dq_ref)
-    force[..., 2:] += tau @ model.joint_map.T
+    q, dq = np.diff(z[..., 2:], axis=-1), np.diff(zd[..., 2:], axis=-1)
+    tau = servo.torque(q, dq, q_ref, dq_ref)
+    force[..., 2:] += (tau + servo.stop_torque(q, dq)) @ model.joint_map.T
     return _solve(mass, force), tau, friction_power

@@ -6,10 +6,18 @@ The description gives a continuous torque limit and a no-load speed. A geared
 DC servo can drive at most ``torque_limit * (1 - |dq|/velocity_limit)`` in the
 direction it is already turning (zero at the no-load speed), and can always
 brake with the full ``torque_limit``. Units: rad, rad/s, N*m.
+
+The joint it drives has mechanical stops at +-``stop_angle`` (the description's
+``joints.position_limit``): past one, a spring-damper (Kelvin-Voigt contact,
+``-stop_stiffness (q - edge) - stop_damping dq``) pushes the joint back, whatever the
+servo does. Not part of the servo's output torque (it is the housing's), so the input
+power ``tau . dq`` does not include it; its spring's energy and its damper's loss are
+the stop's. With the default ``stop_angle`` of inf there is no stop.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -21,12 +29,39 @@ class ServoModel:
     torque_limit: float    # N*m
     velocity_limit: float  # rad/s, no-load speed
     rotor_inertia: float = 0.0  # kg*m^2 reflected at the joint
+    stop_angle: float = math.inf   # rad, |q| where the mechanical stops begin
+    stop_stiffness: float = 0.0    # N*m/rad, past a stop
+    stop_damping: float = 0.0      # N*m*s/rad, past a stop
 
     @classmethod
     def from_description(cls, description) -> ServoModel:
-        gains, limits = description.servo, description.limits
+        gains, limits, stop = description.servo, description.limits, description.stop
         return cls(kp=gains.kp, kd=gains.kd, torque_limit=limits.torque,
-                   velocity_limit=limits.velocity, rotor_inertia=gains.rotor_inertia)
+                   velocity_limit=limits.velocity, rotor_inertia=gains.rotor_inertia,
+                   stop_angle=limits.position, stop_stiffness=stop.stiffness,
+                   stop_damping=stop.damping)
+
+    def stop_torque(self, q, dq):
+        """The mechanical stops' torque (N*m) at joint state (q rad, dq rad/s): zero inside."""
+        past = q - np.clip(q, -self.stop_angle, self.stop_angle)
+        return np.where(past != 0.0, -self.stop_stiffness * past - self.stop_damping * dq, 0.0)
+
+    def stop_lines(self, q, dq, dt):
+        """The stops' torque at the middle of a step of ``dt`` (s) from joint state (q, dq),
+        affine in the step's end speed dq_new: ``(a, b)`` with ``tau = a + b dq_new`` (N*m,
+        N*m*s/rad), zero for joints that the start speed does not carry past a stop by
+        mid-step. The mid-step state is ``q + dt/4 (dq + dq_new)``, ``(dq + dq_new)/2``, as for
+        the PD law (:mod:`.integrators`); implicit in dq_new, so any stiffness is stable."""
+        mid = q + 0.5 * dt * dq
+        past = mid - np.clip(mid, -self.stop_angle, self.stop_angle)
+        touching = past != 0.0
+        a = -self.stop_stiffness * (past - 0.25 * dt * dq) - 0.5 * self.stop_damping * dq
+        b = -(0.25 * dt * self.stop_stiffness + 0.5 * self.stop_damping)
+        return np.where(touching, a, 0.0), np.where(touching, b, 0.0)
+
+    def stop_free(self, q, dq, dt) -> bool:
+        """True when no joint's start speed carries it past a stop within half a step."""
+        return bool(np.abs(q + 0.5 * dt * dq).max(initial=0.0) < self.stop_angle)
 
     def torque_bounds(self, dq):
         """(lower, upper) N*m available at joint speed dq (rad/s)."""

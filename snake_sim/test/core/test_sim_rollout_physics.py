@@ -1,4 +1,5 @@
 """Whole rollouts: conservation, direction of travel, symmetry, scaling, integrator accuracy."""
+import dataclasses
 import functools
 
 import numpy as np
@@ -260,3 +261,48 @@ def test_servo_fixed_step_is_second_order():
     assert errors[1] < 2e-4                                   # rad, rad/s at 1 kHz
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     np.testing.assert_allclose(ratios, 4.0, rtol=0.1)
+
+
+def test_a_joint_thrown_into_its_stop_bounces_back_as_the_continuous_model_does():
+    """An unpowered 3-link snake on frictionless ground, joint_1 turning at 8 rad/s towards
+    its 90 degree stop (ServoModel.stop_torque: a contact spring-damper past it). Against a
+    tight LSODA solution of the continuous model: the joint enters the stop by a few mrad,
+    comes back, and the stop's damper takes the same energy; the fixed step converges to it.
+    Without the stop the joint swings 0.08 rad past."""
+    model = SnakeModel(3, 0.1, 0.4, 4.1667e-4)
+    unpowered = dataclasses.replace(NO_TORQUE, stop_angle=SERVO.stop_angle,
+                                    stop_stiffness=SERVO.stop_stiffness, stop_damping=SERVO.stop_damping)
+    z0 = absolute_from_generalized(np.array([0.0, 0.0, 0.0, 1.3, -0.2]))
+    zd0 = absolute_from_generalized(np.array([0.0, 0.0, 0.0, 8.0, 0.0]))
+    nq, zero, duration = model.nq, np.zeros(model.n_joints), 0.2
+
+    def rhs(t, y):
+        return np.concatenate([y[nq:], servo_acceleration(model, FRICTIONLESS, unpowered, y[:nq], y[nq:],
+                                                          zero, zero)[0]])
+    exact = solve_ivp(rhs, (0.0, duration), np.r_[z0, zd0], method='LSODA', rtol=1e-10, atol=1e-12,
+                      max_step=1e-4, dense_output=True)
+    assert exact.success
+    y = exact.sol(np.linspace(0.0, duration, 2001))
+    exact_past = np.diff(y[2:nq], axis=0)[0].max() - SERVO.stop_angle
+    kinetic = momenta(model, y[:nq].T, y[nq:].T)[2]
+    exact_loss = kinetic[0] - kinetic[-1]
+
+    def fixed_step(servo, dt):
+        workspace = ServoStepWorkspace(model, FRICTIONLESS, servo, dt)
+        z, zd, zd_prev, joint_1 = z0, zd0, zd0, []
+        for _ in range(int(round(duration / dt))):
+            z_new, zd_new, _ = workspace.step(z, zd, zero, zero, zero, zero, zd_prev)
+            zd_prev, z, zd = zd, z_new, zd_new
+            joint_1.append(z[3] - z[2])
+        return np.array(joint_1), z, zd
+    free_swing, _, _ = fixed_step(NO_TORQUE, 1e-3)
+    assert free_swing.max() - SERVO.stop_angle > 0.05                             # measured 0.082
+    errors = []
+    for dt in (1e-3, 5e-4):
+        joint_1, z, zd = fixed_step(unpowered, dt)
+        assert 0.0 < joint_1.max() - SERVO.stop_angle < 2.0 * exact_past < 5e-3   # measured 3.5, 2.0 mrad
+        assert joint_1[-1] < SERVO.stop_angle                                     # it came back
+        loss = kinetic[0] - momenta(model, z, zd)[2]
+        assert loss == pytest.approx(exact_loss, rel=0.1)                         # measured 4 %, 1 %
+        errors.append(np.abs(np.r_[z, zd] - y[:, -1]).max())
+    assert errors[1] < errors[0] / 3.0                                            # measured 4.1

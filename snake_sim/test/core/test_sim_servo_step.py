@@ -73,6 +73,31 @@ def test_workspace_step_equals_servo_step(kind, paper_torque, rotor_inertia, n_l
     assert 0 < general < cases, 'both the PD fast path and the active-set pass must run'
 
 
+@pytest.mark.parametrize('kind', ['viscous', 'coulomb'])
+def test_workspace_step_equals_servo_step_at_the_joint_stops(kind, active_set_calls):
+    """Joints near, at and past the mechanical stops (ServoModel.stop_lines): both paths
+    push them back alike; the workspace leaves its fast path for every such step."""
+    friction = FrictionModel.from_surface(SURFACE, kind=kind)
+    workspace = ServoStepWorkspace(MODEL, friction, SERVO, DT)
+    rng = np.random.default_rng(11)
+    touching = 0
+    for _ in range(40):
+        z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev = random_case(rng, MODEL, scale=0.5)
+        sides = rng.choice([-1, 1], MODEL.n_joints)
+        joints = SERVO.stop_angle * rng.uniform(0.97, 1.05, MODEL.n_joints) * sides
+        z[2:] = z[2] + np.r_[0.0, np.cumsum(joints)]
+        q_ref = np.clip(joints, -SERVO.stop_angle, SERVO.stop_angle)
+        stop_a, _ = SERVO.stop_lines(joints, np.diff(zd[2:]), DT)
+        touching += bool(stop_a.any())
+        before = len(active_set_calls)
+        got = workspace.step(z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev)
+        expected = reference_step(MODEL, friction, SERVO, z, zd, q_ref, dq_ref, q_start, dq_start, zd_prev)
+        assert stop_a.any() <= (len(active_set_calls) > before), 'a stop on the fast path'
+        for name, value, reference in zip(('z', 'zd', 'tau'), got, expected):
+            np.testing.assert_allclose(value, reference, rtol=1e-10, atol=1e-10, err_msg=name)
+    assert touching > 20
+
+
 def test_fast_path_equals_crba_rnea_step():
     """The PD step written with the recursive algorithms in generalised coordinates:
     at q_h = q + dt/2 v, with friction's damping matrix ``K`` (columns ``rnea(q_h, 0, 0, f_ext(e_j))``,
