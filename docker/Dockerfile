@@ -5,7 +5,14 @@
 # builds the robot's image from the repository root (see docs/on_the_robot.md).
 # The package lists below are kept equal to requirements.txt and the
 # package.xml exec_depends by snake_bringup/test/test_bringup_docker.py.
-FROM ros:jazzy-ros-base
+#
+# Two images from one file:
+#   --target robot   the robot computer's: the hardware stack (bridge, module
+#                    emulator, gait, energy monitor, recorder, report), without
+#                    the simulator package (snake_sim);
+#   (default)        the workstation's: the robot image plus snake_sim (sim
+#                    stack, simulate, study, terrain estimator, HIL body).
+FROM ros:jazzy-ros-base AS base
 
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 ENV DEBIAN_FRONTEND=noninteractive
@@ -59,18 +66,29 @@ RUN python3 -m pip install --no-cache-dir --break-system-packages \
     && python3 -c 'import numpy; assert numpy.__file__.startswith("/usr/lib/python3/"), numpy.__file__'
 
 WORKDIR /ws
+COPY --chmod=755 docker/entrypoint.sh /entrypoint.sh
+ENTRYPOINT ["/entrypoint.sh"]
+
+FROM base AS robot
 COPY snake_description src/snake_description
 COPY snake_energy src/snake_energy
 COPY snake_gait src/snake_gait
-COPY snake_sim src/snake_sim
 COPY snake_hw_bridge src/snake_hw_bridge
 COPY snake_bringup src/snake_bringup
+# The hardware stack imports without the simulator (snake_hw_bridge never imports
+# snake_sim; its dynamics body is a plug-in snake_sim registers).
 RUN . /opt/ros/jazzy/setup.bash \
     && colcon build --event-handlers console_direct- \
     && rm -rf build log \
     && . install/setup.bash \
-    && python3 -c 'import cantools, can, rosbags, scipy, matplotlib, rclpy, trajectory_msgs.msg, snake_bringup.stacks'
+    && python3 -c 'import importlib.util as u, cantools, can, rosbags, rclpy, trajectory_msgs.msg, snake_bringup.stacks, snake_hw_bridge.bridge_node, snake_gait.gait_node, snake_energy.record; assert u.find_spec("snake_sim") is None'
+CMD ["ros2", "launch", "snake_bringup", "hardware.launch.py"]
 
-COPY --chmod=755 docker/entrypoint.sh /entrypoint.sh
-ENTRYPOINT ["/entrypoint.sh"]
+FROM robot AS workstation
+COPY snake_sim src/snake_sim
+RUN . /opt/ros/jazzy/setup.bash \
+    && colcon build --event-handlers console_direct- \
+    && rm -rf build log \
+    && . install/setup.bash \
+    && python3 -c 'import scipy, matplotlib, snake_sim.sim_node, snake_sim.emulator_body'
 CMD ["ros2", "launch", "snake_bringup", "sim.launch.py"]

@@ -5,6 +5,9 @@
 #   docker compose -f docker/compose.yaml --profile hardware up
 # Services set the node parameters through launch arguments only; the
 # parameter files are snake_bringup/config/*.yaml (baked into the image).
+# The sim service runs the workstation image (snake:jazzy); the hardware,
+# loopback, emulator and report services the robot image (snake:jazzy-robot,
+# the Dockerfile's robot target: no simulator package).
 name: snake
 
 x-snake: &snake
@@ -41,6 +44,8 @@ services:
   #   docker compose -f docker/compose.yaml run --rm report /bags/<bag>
   report:
     <<: *snake
+    image: snake:jazzy-robot
+    build: {context: .., dockerfile: docker/Dockerfile, target: robot}
     profiles: [report]
     entrypoint: [/entrypoint.sh, ros2, run, snake_energy, report]
     command: [--help]
@@ -48,6 +53,8 @@ services:
   # -- hardware set (can0 brought up on the host by tools/can_up.sh) -----
   hardware:
     <<: *snake
+    image: snake:jazzy-robot
+    build: {context: .., dockerfile: docker/Dockerfile, target: robot}
     profiles: [hardware]
     # SocketCAN: NET_RAW for the bridge's raw CAN sockets, NET_ADMIN so the
     # bus can be restarted after bus-off from inside (ip link set can0 ...).
@@ -60,6 +67,8 @@ services:
   # process on a python-can virtual bus (a bench check of gait, bridge, monitor).
   loopback:
     <<: *snake
+    image: snake:jazzy-robot
+    build: {context: .., dockerfile: docker/Dockerfile, target: robot}
     profiles: [loopback]
     command: [ros2, launch, snake_bringup, hardware.launch.py, "loopback:=true",
               "record:=${RECORD:-false}"]
@@ -69,6 +78,8 @@ services:
   # hardware.launch.py emulator:=true channel:=vcan0).
   module_emulator:
     <<: *snake
+    image: snake:jazzy-robot
+    build: {context: .., dockerfile: docker/Dockerfile, target: robot}
     profiles: [emulator]
     cap_add: [NET_ADMIN, NET_RAW]
     command: [ros2, run, snake_hw_bridge, module_emulator, --ros-args,

@@ -315,6 +315,21 @@ def recorder_arguments(bag_path: object) -> list:
     return ['--output', bag_path]
 
 
+def install_root() -> Path:
+    """The colcon install directory holding snake_bringup (found through the ament index)."""
+    from ament_index_python.packages import get_package_prefix
+    prefix = Path(get_package_prefix(CONFIG_PACKAGE))
+    return prefix.parent if prefix.name == CONFIG_PACKAGE else prefix
+
+
+def launch_argument(text: str) -> tuple[str, str]:
+    """``NAME:=VALUE`` as (name, value), as ``ros2 launch`` reads it; ValueError otherwise."""
+    name, sep, value = text.partition(':=')
+    if not sep or not name:
+        raise ValueError(f'launch arguments look like NAME:=VALUE, got {text!r}')
+    return name, value
+
+
 def package_prefix(package: str, install_root: Path) -> Path:
     """Install prefix of ``package`` under a colcon install directory.
 

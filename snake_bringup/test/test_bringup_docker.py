@@ -259,3 +259,29 @@ def test_the_noble_check_sees_aliases(tmp_path):
     assert newer_than_noble_uses(probe) == [
         'numpy.linalg.vector_norm', 'numpy.trapezoid', 'scipy.integrate.cumulative_simpson']
 
+
+
+def dockerfile_stages() -> dict[str, str]:
+    """{stage name: its text} of the Dockerfile's ``FROM ... AS name`` stages."""
+    text = re.sub(r'\\\n', ' ', DOCKERFILE.read_text())
+    stages = re.split(r'^FROM ', text, flags=re.M)[1:]
+    return {stage.split('\n', 1)[0].split(' AS ')[-1].strip(): stage for stage in stages}
+
+
+def test_the_robot_image_has_no_simulator_and_the_workstation_image_adds_it():
+    """Issue 16: the robot computer runs the hardware stack without snake_sim."""
+    stages = dockerfile_stages()
+    assert list(stages) == ['base', 'robot', 'workstation']
+
+    def copied(stage):
+        return {line.split()[1] for line in stages[stage].splitlines()
+                if line.startswith('COPY snake_')}
+    assert copied('robot') == set(OWN_PACKAGES) - {'snake_sim'}
+    assert copied('workstation') == {'snake_sim'}
+    assert 'find_spec("snake_sim") is None' in stages['robot']
+    robot_processes = stacks.STACKS['hardware'] + (stacks.LOOPBACK, stacks.EMULATOR, stacks.RECORDER)
+    hardware_stack = {spec.package for spec in robot_processes}
+    assert 'snake_sim' not in hardware_stack
+    for name, service in compose_services().items():
+        expected = None if name == 'sim' else 'robot'
+        assert service['build'].get('target') == expected, name

@@ -263,9 +263,10 @@ def test_default_bag_is_new_per_run_under_the_bag_dir(fake_launch, monkeypatch):
     assert Path(bag).parent == Path('/bags') and Path(bag).name.startswith('sim_')
 
 
-def test_starter_takes_its_processes_from_the_same_list():
-    """The starter (snake_bringup/starter.py) builds no node list of its own."""
-    tree = ast.parse((REPO / 'snake_bringup' / 'snake_bringup' / 'starter.py').read_text())
+@pytest.mark.parametrize('module', ['starter.py', 'demo.py'])
+def test_starter_takes_its_processes_from_the_same_list(module):
+    """The starter (snake_bringup/starter.py, its demo in demo.py) builds no node list of its own."""
+    tree = ast.parse((REPO / 'snake_bringup' / 'snake_bringup' / module).read_text())
     calls = {ast.unparse(node.func) for node in ast.walk(tree) if isinstance(node, ast.Call)}
     assert 'stacks.stack_command_lines' in calls
     assert not any(call.endswith('NodeSpec') for call in calls)

@@ -48,9 +48,9 @@ from trajectory_msgs.msg import JointTrajectory
 from snake_description import conversions, interface
 from snake_description.description import load_description
 from snake_description.node_runner import run_node
-from snake_description.parameter_checks import positive_parameter
 
 from .core.energy import EnergyFigures, RollingEnergyMonitor
+from .core.monitor_settings import DESCRIPTIONS, LIVE_PARAMETERS, MonitorSettings
 from .core.tracking import TrackingWindow, tracking_percent
 
 DIAGNOSTIC_NAME = 'snake_gait: energy_monitor'
@@ -63,36 +63,19 @@ _OWN_PUBLISHERS = ('energy_total', 'power_instant', 'power_per_joint')
 FIGURE_TOPICS = tuple(name for name in interface.ENERGY_FIGURE_NAMES
                       if name not in _OWN_PUBLISHERS)
 
-_PARAMETERS = {
-    'window_s': (10.0, 's, history the figures average over (a few gait periods)'),
-    'period_s': (0.0, 's, gait period; 0 = detect it from the joint angles'),
-    'publish_rate_hz': (1.0, 'Hz (wall), figure publication rate'),
-    'surface': ('', "surface for C_T (tow efficiency), '' = the description's default"),
-    'c_t': (0.0, '1/s, tangential friction coefficient overriding the surface, 0 = keep'),
-    'total_mass': (0.0, 'kg, robot mass, 0 = from the description'),
-}
-
 
 class EnergyMonitorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('energy_monitor', **kwargs)
-        for name, (default, text) in _PARAMETERS.items():
+        for name, default in dataclasses.asdict(MonitorSettings()).items():
             self.declare_parameter(name, default, ParameterDescriptor(
-                description=text, read_only=name != 'period_s',
+                description=DESCRIPTIONS[name], read_only=name not in LIVE_PARAMETERS,
                 dynamic_typing=isinstance(default, float)))
-        values = {name: self.get_parameter(name).value for name in _PARAMETERS}
-        for name, (default, _) in _PARAMETERS.items():   # 10 stands for 10.0; check the rest
-            if isinstance(default, float):
-                values[name] = _number(name, values[name])
+        self.settings = MonitorSettings.from_mapping(self._parameter_values())
         robot = load_description()
         self._joint_names = list(robot.joint_names)
-        c_t = values['c_t'] or robot.surface(values['surface'] or None).c_t
-        self.monitor = RollingEnergyMonitor(
-            values['window_s'], period_s=values['period_s'] or None,
-            total_mass=values['total_mass'] or robot.total_mass, c_t=c_t,
-            link_length=robot.link.length, gravity=robot.gravity)
-        positive_parameter('publish_rate_hz', values['publish_rate_hz'])
+        self.monitor = self.settings.monitor(robot)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._epoch_ns: int | None = None   # first stamp: times are kept relative to it
@@ -122,24 +105,27 @@ class EnergyMonitorNode(Node):
                                  self._on_trajectory, QoSProfile(
                                      depth=FEEDBACK_DEPTH,
                                      reliability=ReliabilityPolicy.RELIABLE))
-        self.create_timer(1.0 / values['publish_rate_hz'], self._publish_figures)
+        self.create_timer(1.0 / self.settings.publish_rate_hz, self._publish_figures)
         self.get_logger().info(
             f'energy_monitor: window {self.monitor.window_s:g} s, period '
             f'{"detected" if self.monitor.period_s is None else f"{self.monitor.period_s:g} s"}, '
-            f'mass {self.monitor.total_mass:g} kg, C_T {c_t:g} 1/s')
+            f'mass {self.monitor.total_mass:g} kg, C_T {self.monitor.c_t:g} 1/s')
+
+    def _parameter_values(self, changes=()) -> dict:
+        """Every parameter's current value, with ``changes`` (rclpy Parameters) applied."""
+        values = {name: self.get_parameter(name).value for name in DESCRIPTIONS}
+        return values | {p.name: p.value for p in changes}
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
-        for p in parameters:
-            if p.name == 'period_s' and not (isinstance(p.value, (int, float))
-                                             and math.isfinite(p.value) and p.value >= 0):
-                return SetParametersResult(successful=False,
-                                           reason=f'period_s must be >= 0, got {p.value}')
+        try:
+            MonitorSettings.from_mapping(self._parameter_values(parameters))
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters) -> None:
-        for p in parameters:
-            if p.name == 'period_s':
-                self.monitor.period_s = float(p.value) or None
+        self.settings = MonitorSettings.from_mapping(self._parameter_values(parameters))
+        self.monitor.period_s = self.settings.period_s or None
 
     def _seconds(self, stamp) -> float:
         """s since the first stamp seen (node clock for zero stamps)."""
@@ -237,12 +223,6 @@ def _summary(figures: EnergyFigures) -> str:
     if math.isfinite(figures.speed):
         text += f', speed {figures.speed:.3f} m/s'
     return text
-
-
-def _number(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f'{name} must be a finite number, got {value!r}')
-    return float(value)
 
 
 def main(args=None):

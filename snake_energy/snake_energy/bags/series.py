@@ -2,28 +2,9 @@
 
 This is the bags package's one module that knows message fields: it reads the
 dataclasses rosbags decodes (field names as in the .msg files), never rclpy
-messages.  Times are int ns since the epoch.
-
-Time base, chosen per topic: a topic whose messages all carry a non-zero
-``header.stamp`` is timed by its header stamps (the publisher's clock: sim
-time under ``use_sim_time``, sample time on hardware); otherwise by the bag's
-log time (the recorder's receive time).  :attr:`BagSeries.time_bases` says
-which was used.
-
-Clocks.  Every topic's latency, the median of (receive time - its time), is
-measured and compared with /joint_states' (:attr:`BagSeries.clock_offsets_s`:
-the difference, what would put the topic on the joint-state clock).  A topic
-timed on another base than /joint_states (receive times against header
-stamps, or the reverse) is always shifted by that offset when it exceeds
-:data:`CLOCK_TOLERANCE_NS`: the two are different clocks.  Two header-stamped
-topics are taken to share one clock unless ``align_clocks`` is given: on one
-machine they do, and their latencies differ only because a publisher ran late
-(a sim behind real time under load stamps its states with the time they were
-due and sends them late), so shifting would move the reference against the
-joint states.  With ``align_clocks`` (bags from publishers on machines with
-unsynchronised clocks) header-stamped topics are shifted too; without it an
-offset above the tolerance is only a warning.  Applied shifts:
-:attr:`BagSeries.clock_shifts_s`.  Only a constant offset is corrected.
+messages.  Times are int ns since the epoch, each topic on the time base and
+clock :mod:`.clocks` chooses for it (:attr:`BagSeries.time_bases`,
+:attr:`BagSeries.clock_offsets_s`, :attr:`BagSeries.clock_shifts_s`).
 
 The sim node's cumulative energy integrals (``/diagnostics`` keys
 :data:`SIM_LEDGER_KEYS`, sim only) become a :class:`SimEnergyLedger`, timed by
@@ -41,8 +22,9 @@ import numpy as np
 from snake_description import interface
 from snake_description.serpenoid_params import SerpenoidParams
 
-from ..core.energy_ledger import window_means
+from .clocks import CLOCK_TOLERANCE_NS, TopicClocks, duration_to_ns, stamp_to_ns
 from .reader import BagError, BagReader
+from .sim_ledger import SIM_LEDGER_KEYS, SimEnergyLedger
 
 # DiagnosticStatus keys of the gait node's status (snake_gait gait_node).
 GAIT_PARAMETER_KEYS = ('alpha', 'beta', 'gamma', 'omega')
@@ -52,13 +34,6 @@ ENABLED_STATES = {'starting': True, 'running': True, 'stopping': False, 'stopped
 # the viscous tangential coefficient C_T (1/s) and the total mass (kg).
 C_T_KEY = 'c_t'
 TOTAL_MASS_KEY = 'total_mass'
-# Cumulative energy integrals of the sim node's status (snake_energy.core.energy_ledger):
-# integral of P_in (J), of the friction dissipation P_L (J) and of K_E (J*s).
-SIM_LEDGER_KEYS = ('input_energy_J', 'dissipated_energy_J', 'kinetic_energy_integral_Js')
-# Receive-latency differences between topics stay below this on one unloaded
-# machine; a larger clock offset is shifted (other time base, or align_clocks)
-# or warned about.  At the gait's joint speeds 20 ms is ~4 % tracking error.
-CLOCK_TOLERANCE_NS = 20_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,49 +91,6 @@ class GaitStatus:
 
 
 @dataclasses.dataclass(frozen=True)
-class SimEnergyLedger:
-    """The sim's cumulative energy integrals (:data:`SIM_LEDGER_KEYS`) at t_ns (K,).
-
-    input_energy J, dissipated_energy J, kinetic_energy_integral J*s: (K,),
-    in arrival order.  They restart from 0 when the sim restarts.
-    """
-    source: str            # where in the bag: '/diagnostics [<status name>]'
-    t_ns: np.ndarray
-    input_energy: np.ndarray
-    dissipated_energy: np.ndarray
-    kinetic_energy_integral: np.ndarray
-
-    def shifted(self, ns: int) -> SimEnergyLedger:
-        return dataclasses.replace(self, t_ns=self.t_ns + ns)
-
-    def window_means(self, start_ns: int, end_ns: int) -> tuple | None:
-        """(mean P_in W, mean P_L W, mean K_E J, covered s) over [start_ns, end_ns].
-
-        From the integrals interpolated linearly at the window ends
-        (:func:`snake_energy.core.energy_ledger.window_means`), within the run
-        between two sim restarts that overlaps the window most; a window the
-        samples do not cover is cut to the part they cover (``covered``).
-        None if nothing of it is covered.
-        """
-        restarts = np.flatnonzero((np.diff(self.t_ns) <= 0)
-                                  | (np.diff(self.dissipated_energy) < 0)
-                                  | (np.diff(self.kinetic_energy_integral) < 0)) + 1
-        bounds = [0, *restarts.tolist(), len(self.t_ns)]
-        runs = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 2]
-
-        def overlap_ns(run):
-            return min(end_ns, self.t_ns[run][-1]) - max(start_ns, self.t_ns[run][0])
-
-        run = max(runs, key=overlap_ns, default=None)
-        if run is None or not overlap_ns(run) > 0:
-            return None
-        # Seconds from the window start: float epoch seconds would lose ~0.2 us.
-        rows = np.column_stack(((self.t_ns[run] - start_ns) * 1e-9, self.input_energy[run],
-                                self.dissipated_energy[run], self.kinetic_energy_integral[run]))
-        return (*window_means(rows, 0.0, (end_ns - start_ns) * 1e-9), overlap_ns(run) * 1e-9)
-
-
-@dataclasses.dataclass(frozen=True)
 class BagSeries:
     """Everything the report needs from one bag."""
     joint_states: JointStates
@@ -175,48 +107,6 @@ class BagSeries:
     warnings: tuple        # of str
 
 
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time -> int ns."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def _duration_to_ns(duration) -> int:
-    return int(duration.sec) * 1_000_000_000 + int(duration.nanosec)
-
-
-class _Clocks:
-    """Per source (a topic, or a status on one): the time base chosen and the
-    median receive latency (receive time - its time, ns)."""
-
-    def __init__(self):
-        self.bases: dict = {}
-        self.latencies_ns: dict = {}
-
-    def choose(self, source, header_ns, log_ns) -> np.ndarray:
-        """Header stamps if every one is non-zero, else log (receive) times."""
-        header_ns = np.asarray(header_ns, dtype=np.int64)
-        log_ns = np.asarray(log_ns, dtype=np.int64)
-        if len(header_ns) and np.all(header_ns > 0):
-            self.bases[source] = 'header'
-            self.latencies_ns[source] = int(np.median(log_ns - header_ns))
-            return header_ns
-        self.bases[source] = 'receive'
-        self.latencies_ns[source] = 0
-        return log_ns
-
-    def offset_ns(self, source, master) -> int:
-        """ns that would put ``source``'s times on ``master``'s clock (by latencies)."""
-        return self.latencies_ns[source] - self.latencies_ns[master]
-
-    def shift_ns(self, source, master, align_clocks: bool) -> int:
-        """ns to add to ``source``'s times: its offset where it is taken as a clock offset."""
-        offset = self.offset_ns(source, master)
-        same_base = self.bases[source] == self.bases[master] == 'header'
-        if abs(offset) <= CLOCK_TOLERANCE_NS or (same_base and not align_clocks):
-            return 0
-        return offset
-
-
 def _yaw(q) -> float:
     """rad, heading about z of a geometry_msgs/Quaternion (REP-103, CCW positive)."""
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
@@ -227,7 +117,7 @@ def _read_topic(bag: BagReader, topic: str) -> Iterable[tuple[int, object]]:
         yield raw.log_time_ns, bag.decode(raw)
 
 
-def read_joint_states(bag: BagReader, topic: str, clocks: _Clocks, warnings: list):
+def read_joint_states(bag: BagReader, topic: str, clocks: TopicClocks, warnings: list):
     names, rows, header_ns, log_ns = None, [], [], []
     skipped = 0
     for log_time, msg in _read_topic(bag, topic):
@@ -269,7 +159,7 @@ def read_joint_states(bag: BagReader, topic: str, clocks: _Clocks, warnings: lis
                        effort[finite])
 
 
-def read_odometry(bag: BagReader, topic: str, clocks: _Clocks) -> Odometry | None:
+def read_odometry(bag: BagReader, topic: str, clocks: TopicClocks) -> Odometry | None:
     header_ns, log_ns, xy, heading = [], [], [], []
     for log_time, msg in _read_topic(bag, topic):
         pose = msg.pose.pose
@@ -286,7 +176,7 @@ def read_odometry(bag: BagReader, topic: str, clocks: _Clocks) -> Odometry | Non
                     np.array(heading, dtype=float)[keep])
 
 
-def read_reference(bag: BagReader, topic: str, joint_names: tuple, clocks: _Clocks,
+def read_reference(bag: BagReader, topic: str, joint_names: tuple, clocks: TopicClocks,
                    warnings: list) -> TrajectoryReference | None:
     messages = []   # (header stamp ns, log ns, [(offset ns, positions in joint-state order)])
     for log_time, msg in _read_topic(bag, topic):
@@ -294,7 +184,7 @@ def read_reference(bag: BagReader, topic: str, joint_names: tuple, clocks: _Cloc
             columns = [list(msg.joint_names).index(name) for name in joint_names]
         except ValueError:
             continue
-        points = [(_duration_to_ns(p.time_from_start), np.asarray(p.positions)[columns])
+        points = [(duration_to_ns(p.time_from_start), np.asarray(p.positions)[columns])
                   for p in msg.points if len(p.positions) == len(msg.joint_names)]
         if points:
             messages.append((stamp_to_ns(msg.header.stamp), log_time, points))
@@ -322,7 +212,7 @@ def read_reference(bag: BagReader, topic: str, joint_names: tuple, clocks: _Cloc
     return TrajectoryReference(np.array(knots, dtype=np.int64), np.array(positions, dtype=float))
 
 
-def read_diagnostics(bag: BagReader, topic: str, clocks: _Clocks):
+def read_diagnostics(bag: BagReader, topic: str, clocks: TopicClocks):
     """(gait statuses, sim energy ledger or None, {C_T_KEY: 1/s, TOTAL_MASS_KEY: kg} as found)
     from DiagnosticArrays."""
     entries, constants = [], {}   # entries: (header ns, log ns, params, enabled)
@@ -383,7 +273,7 @@ def read_series(bag: BagReader, *, joint_states_topic: str = interface.JOINT_STA
     if joint_states_topic not in bag.topics:
         present = ', '.join(sorted(bag.topics)) or 'none'
         raise BagError(f'{bag.path}: no {joint_states_topic} in the bag (topics: {present})')
-    clocks = _Clocks()
+    clocks = TopicClocks()
     warnings: list = []
     joints = read_joint_states(bag, joint_states_topic, clocks, warnings)
     odometry = read_odometry(bag, odom_topic, clocks)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import enum
 import math
 from typing import Callable
 
@@ -25,6 +24,16 @@ import can
 import numpy as np
 
 from . import protocol as proto
+from .bridge_diagnostics import BridgeDiagnostics
+from .bridge_state import (  # noqa: F401  (BridgeSettings, JointStateSample: this module's API too)
+    LATE_FEEDBACK_CYCLES,
+    MOVING,
+    RECENT_FEEDBACK,
+    BridgeSettings,
+    BridgeState,
+    JointStateSample,
+    ModuleTrack,
+)
 from .bus_load import worst_case_frame_bits
 from .canbus import (
     BoundedRxQueue,
@@ -35,10 +44,9 @@ from .canbus import (
     send_without_blocking,
     start_periodic,
 )
-from .diagnostics import DiagnosticItem, Level, item
-from .loop_rate import RATE_WARN_FRACTION, LoopRate, RateFigures
+from .diagnostics import DiagnosticItem, Level
+from .loop_rate import LoopRate
 from .trajectory import (
-    MAX_TRAJECTORY_POINTS,
     SetpointLimiter,
     TooManyPoints,
     Trajectory,
@@ -49,20 +57,6 @@ from .trajectory import (
 )
 from .trajectory_intake import TrajectoryIntake
 
-
-class BridgeState(enum.Enum):
-    DISABLED = 'disabled'
-    ENABLED = 'enabled'
-    HOLDING = 'holding'
-    ESTOP = 'estop'
-    FAULT = 'fault'
-
-
-MOVING = (BridgeState.ENABLED, BridgeState.HOLDING)
-# A FEEDBACK answering a SYNC more than this many cycles old is late. One cycle is
-# normal (answers are read at the next cycle); two happen when a loaded host runs
-# two cycles back to back.
-LATE_FEEDBACK_CYCLES = 2
 # FEEDBACK STATEs that stop the robot only once the module's STATUS says so (STATUS is
 # authoritative, as a CANopen EMCY is): the module sends STATUS at once on a state
 # change, so a real one is confirmed within a cycle; a corrupted FEEDBACK is not.
@@ -73,99 +67,11 @@ UNCONFIRMED_FEEDBACK_STATES = (proto.ModuleState.FAULT, proto.ModuleState.DISABL
 # at most once per STAMP_WARN_PERIOD_S and counted: it is a clock mismatch, not a plan.
 STAMP_SKEW_WARN_S = 1.0
 STAMP_WARN_PERIOD_S = 1.0
-FAULT_TEXT = {proto.FaultCode.OVERCURRENT: 'motor over-current',
-              proto.FaultCode.OVERTEMPERATURE: 'over-temperature',
-              proto.FaultCode.UNDERVOLTAGE: 'bus under-voltage',
-              proto.FaultCode.ENCODER: 'encoder failure'}
 HOST_STATE = {BridgeState.DISABLED: proto.HostState.DISABLED,
               BridgeState.ENABLED: proto.HostState.ENABLED,
               BridgeState.HOLDING: proto.HostState.ENABLED,
               BridgeState.ESTOP: proto.HostState.ESTOP,
               BridgeState.FAULT: proto.HostState.FAULT}
-
-
-@dataclasses.dataclass(frozen=True)
-class BridgeSettings:
-    """Timing and behaviour; see protocol.py for the defaults' reasons."""
-    control_rate_hz: float = proto.DEFAULT_CONTROL_RATE_HZ
-    command_timeout_s: float = proto.DEFAULT_COMMAND_TIMEOUT_S
-    disable_timeout_s: float = proto.DEFAULT_DISABLE_TIMEOUT_S
-    feedback_timeout_cycles: int = proto.DEFAULT_FEEDBACK_TIMEOUT_CYCLES
-    status_timeout_s: float = proto.DEFAULT_STATUS_TIMEOUT_S
-    auto_enable: bool = True          # the first valid trajectory enables the modules
-    rx_queue_size: int = 1024         # frames buffered between Notifier and control loop
-
-    def __post_init__(self):
-        for name in ('control_rate_hz', 'command_timeout_s', 'disable_timeout_s',
-                     'status_timeout_s'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f'{name} must be a positive finite number, got {value!r}')
-        if self.disable_timeout_s <= self.command_timeout_s:
-            raise ValueError(f'disable_timeout_s ({self.disable_timeout_s}) must be greater '
-                             f'than command_timeout_s ({self.command_timeout_s})')
-        if self.feedback_timeout_cycles < 1:
-            raise ValueError(f'feedback_timeout_cycles must be >= 1, got '
-                             f'{self.feedback_timeout_cycles}')
-        if self.rx_queue_size < 1:
-            raise ValueError(f'rx_queue_size must be >= 1, got {self.rx_queue_size}')
-
-    @property
-    def period_s(self) -> float:
-        return 1.0 / self.control_rate_hz
-
-
-# FEEDBACK records kept per module, by the SYNC they answer: answers may come that many
-# SYNCs late (a loaded emulator or bus) and still make a set; a silent module holds the
-# sets back that long (80 ms at 200 Hz) before the latest of each is published instead.
-RECENT_FEEDBACK = 16
-
-
-@dataclasses.dataclass
-class ModuleTrack:
-    """What the bridge knows of one module."""
-    node_id: int
-    joint: str | None                 # joint name, None for the head module
-    feedback: proto.Feedback | None = None
-    feedback_s: float = -math.inf     # s, when the last FEEDBACK was read
-    # The last few FEEDBACK records by the SYNC they answer (oldest first), so that a
-    # joint state can be one SYNC's set when modules answer at different times.
-    recent_feedback: collections.OrderedDict = dataclasses.field(
-        default_factory=collections.OrderedDict)
-    status: proto.Status | None = None
-    status_s: float = -math.inf
-    lag_cycles: int = 0               # SYNCs between the one answered and the last sent
-    feedback_frames: int = 0
-    late_replies: int = 0
-    stale: bool = True
-    # STATE of the last FEEDBACK or STATUS read, in arrival order: frames read in one
-    # cycle share a time stamp, and a STATUS sent on a state change may follow the
-    # FEEDBACK that still showed the old state.
-    reported_state: proto.ModuleState | None = None
-    # A FEEDBACK STATE (UNCONFIRMED_FEEDBACK_STATES) its STATUS has not confirmed yet.
-    unconfirmed_state: proto.ModuleState | None = None
-    unconfirmed_reports: int = 0
-
-    @property
-    def label(self) -> str:
-        return f'module {self.node_id} ({self.joint or "head"})'
-
-    @property
-    def faulted(self) -> bool:
-        return self.fault_code is not proto.FaultCode.NONE \
-            or self.reported_state is proto.ModuleState.FAULT
-
-    @property
-    def fault_text(self) -> str:
-        """What the fault is, e.g. ``fault OVERCURRENT (motor over-current)``."""
-        code = self.fault_code
-        if code is proto.FaultCode.NONE:
-            return 'fault: STATUS reports state FAULT without a fault code'
-        return f'fault {code.name} ({FAULT_TEXT.get(code, "unknown")})'
-
-    @property
-    def fault_code(self) -> proto.FaultCode:
-        return self.status.fault_code if self.status else proto.FaultCode.NONE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,17 +84,6 @@ class TrajectoryJob:
     """
     fields: Callable[[], tuple]
     received_s: float
-
-
-@dataclasses.dataclass(frozen=True)
-class JointStateSample:
-    stamp_s: float            # s, when the SYNC the newest feedback answers was sent: the
-                              # instant its positions were sampled and the end of the interval
-                              # its velocities and efforts are means over (the DBC's FEEDBACK)
-    positions: np.ndarray     # rad, NaN for a joint never heard from
-    velocities: np.ndarray    # rad/s
-    efforts: np.ndarray       # N*m
-    sync_echo: int = -1       # the SYNC counter all its joints answer; -1: latest of each
 
 
 class BridgeCore(ClosedOnExit):
@@ -220,12 +115,11 @@ class BridgeCore(ClosedOnExit):
         self.reason = 'startup'
         self._auto_enable_allowed = True
         self._trajectory: Trajectory | None = None
-        self._last_command_s = -math.inf
+        self.last_command_s = -math.inf               # s, when the last trajectory was accepted
         self._enabled_s = -math.inf
         self._setpoint_q: np.ndarray | None = None     # rad, the last setpoints sent
         self._setpoint_s = -math.inf                   # s, when they were sent
         self.loop_rate = LoopRate()
-        self._rate: RateFigures | None = None          # the last diagnostics window
         self.last_setpoints: tuple[np.ndarray, np.ndarray] | None = None
         self._last_sync = -1                          # counter of the last SYNC sent
         self._sync_sent_s = [-math.inf] * 256         # s, when each SYNC counter was last sent
@@ -237,8 +131,8 @@ class BridgeCore(ClosedOnExit):
         self.last_rx_error = ''
         self.last_stamp_skew_s = 0.0                  # s, stamp - arrival of the last skewed one
         self._stamp_warned_s = -math.inf
-        self._bits_seen = 0
-        self._diag_mark: _Mark | None = None
+        self.bits_seen = 0                            # worst-case bits of the frames sent and read
+        self._diagnostics = BridgeDiagnostics()
         self._closed = False
         self.rx = BoundedRxQueue(self.settings.rx_queue_size)
         self._heartbeat = start_periodic(
@@ -324,7 +218,7 @@ class BridgeCore(ClosedOnExit):
                                         f'arrival (more than {STAMP_SKEW_WARN_S:g} s): clocks '
                                         f'differ? ({self.counts["stamps_skewed"]} so far)')
         self._trajectory = trajectory
-        self._last_command_s = now_s
+        self.last_command_s = now_s
         if self.state is BridgeState.HOLDING:
             self._set_state(BridgeState.ENABLED, 'following trajectory')
         elif (self.state is BridgeState.DISABLED and self.settings.auto_enable
@@ -351,7 +245,7 @@ class BridgeCore(ClosedOnExit):
             return False, 'cannot enable: ' + '; '.join(blockers)
         # Whatever was commanded before a stop is stale: hold until a new trajectory.
         self._trajectory = None
-        self._last_command_s = now_s
+        self.last_command_s = now_s
         self._enable(now_s, 'enabled by operator')
         return True, 'enabled'
 
@@ -420,7 +314,7 @@ class BridgeCore(ClosedOnExit):
         """Send without blocking; a failed command frame (``retry``) goes out next cycle."""
         if send_without_blocking(self.bus, frame, self.health):
             self.counts['tx_frames'] += 1
-            self._bits_seen += worst_case_frame_bits(len(frame.data))
+            self.bits_seen += worst_case_frame_bits(len(frame.data))
             return True
         if retry:
             self._retry[frame.arbitration_id] = frame
@@ -431,7 +325,7 @@ class BridgeCore(ClosedOnExit):
         new_feedback = False
         for msg in self.rx.drain():
             self.counts['rx_frames'] += 1
-            self._bits_seen += worst_case_frame_bits(min(len(msg.data), 8))
+            self.bits_seen += worst_case_frame_bits(min(len(msg.data), 8))
             if msg.is_error_frame:
                 self._on_bus_change(self.health.on_error_frame(msg), now_s)
                 continue
@@ -510,7 +404,7 @@ class BridgeCore(ClosedOnExit):
     # -- watchdogs --------------------------------------------------------------------------
     def _watch(self, now_s: float) -> None:
         if self.state in MOVING:
-            age = now_s - self._last_command_s
+            age = now_s - self.last_command_s
             if age > self.settings.disable_timeout_s:
                 self._disable(now_s, f'command timeout: no trajectory for {age:.2f} s',
                               allow_auto_enable=True)
@@ -523,7 +417,7 @@ class BridgeCore(ClosedOnExit):
                 module.stale = stale
                 if stale:
                     self._event(Level.ERROR, f'{module.label} stale: no frames for '
-                                             f'{now_s - self._last_heard(module):.3f} s')
+                                             f'{now_s - module.last_heard_s:.3f} s')
                 else:
                     self._event(Level.OK, f'{module.label} reporting')
         if self.state not in MOVING:
@@ -546,10 +440,6 @@ class BridgeCore(ClosedOnExit):
             return now_s - module.status_s > self.settings.status_timeout_s
         return now_s - module.feedback_s > \
             self.settings.feedback_timeout_cycles * self.settings.period_s
-
-    @staticmethod
-    def _last_heard(module: ModuleTrack) -> float:
-        return module.status_s if module.joint is None else module.feedback_s
 
     def _enable_blockers(self, now_s: float) -> list[str]:
         blockers = [f'{m.label} {"silent" if m.stale else m.fault_text}'
@@ -634,119 +524,9 @@ class BridgeCore(ClosedOnExit):
         return JointStateSample(stamp, q, dq, tau, -1 if echo is None else echo)
 
     def diagnostics(self, now_s: float) -> list[DiagnosticItem]:
-        """The bridge, the bus and every module, as diagnostic records.
-
-        Warnings about dropped or malformed frames cover the time since the previous call.
-        """
-        self._rate = self.loop_rate.window()
-        mark = self._diag_mark or _Mark(now_s, collections.Counter(), 0, 0)
-        self._diag_mark = _Mark(now_s, collections.Counter(self.counts), self._bits_seen,
-                                self.health.tx_queue_full)
-        hw = f'{self.config.interface}:{self.config.channel}' if self.config else 'can'
-        return [self._state_item(now_s), self._bus_item(now_s, mark, hw),
-                *(self._module_item(m, now_s, hw) for m in self.modules)]
-
-    def _bus_item(self, now_s: float, mark: _Mark, hw: str) -> DiagnosticItem:
-        health, counts = self.health, self.counts
-        bitrate = self.config.bitrate if self.config else proto.BITRATE_BPS
-        interval = now_s - mark.time_s
-        load = (self._bits_seen - mark.bits) / (interval * bitrate) if interval > 0 else 0.0
-        bad_keys = [f'rx_{k.value}' for k in proto.FrameErrorKind]
-        new_bad = sum(counts[k] - mark.counts[k] for k in bad_keys)
-        new_full = health.tx_queue_full - mark.tx_queue_full
-        warnings = [health.state if health.state == 'error-passive' else '',
-                    f'{new_full} frames dropped: transmit queue full' if new_full else '',
-                    f'{new_bad} malformed/unknown frames ignored' if new_bad else '',
-                    f'{self.rx.dropped} received frames dropped' if self.rx.dropped else '']
-        warnings = [w for w in warnings if w]
-        if health.state == 'bus-off':
-            level, message = Level.ERROR, 'bus-off'
-        elif warnings:
-            level, message = Level.WARN, ', '.join(warnings)
-        elif health.recoveries:
-            level, message = Level.OK, f'{health.state} (recovered from bus-off ' \
-                                       f'{health.recoveries}x)'
-        else:
-            level, message = Level.OK, health.state
-        cfg = self.config
-        values = [('interface', cfg.interface if cfg else ''),
-                  ('channel', cfg.channel if cfg else ''), ('bitrate_bps', bitrate),
-                  ('bus_state', health.state), ('tx_frames', counts['tx_frames']),
-                  ('tx_queue_full', health.tx_queue_full), ('tx_errors', health.tx_errors),
-                  ('last_tx_error', health.last_tx_error), ('rx_frames', counts['rx_frames']),
-                  *((k, counts[k]) for k in bad_keys),
-                  ('last_rx_error', self.last_rx_error), ('rx_queue_dropped', self.rx.dropped),
-                  ('rx_listener_errors', self.rx.error_count),
-                  ('rx_other_host_frames', counts['rx_other_host_frames']),
-                  ('error_frames', health.error_frames), ('bus_off_count', health.bus_off_count),
-                  ('bus_recoveries', health.recoveries),
-                  ('bus_load_percent', f'{100 * load:.1f}')]
-        return item('can bus', level, message, hw, values)
-
-    def _state_item(self, now_s: float) -> DiagnosticItem:
-        counts = self.counts
-        level = {BridgeState.ENABLED: Level.OK, BridgeState.DISABLED: Level.OK,
-                 BridgeState.HOLDING: Level.WARN, BridgeState.ESTOP: Level.ERROR,
-                 BridgeState.FAULT: Level.ERROR}[self.state]
-        message = f'{self.state.value}: {self.reason}'
-        configured = self.settings.control_rate_hz
-        rate = self._rate or RateFigures(0, math.nan, 0.0, 0.0)
-        shortfall = rate.shortfall(configured)
-        # Only while the modules are driven: a slow loop then follows the gait late and
-        # jittery; disabled, it moves nothing (the keys still say how fast it runs).
-        if shortfall > 1.0 - RATE_WARN_FRACTION and self.state in MOVING:
-            level = max(level, Level.WARN)
-            message += (f'; control loop slow: {rate.rate_hz:.1f} Hz, {100 * shortfall:.0f} % '
-                        f'below the configured {configured:g} Hz (longest cycle '
-                        f'{1e3 * rate.longest_s:.1f} ms)')
-        values = [('state', self.state.value), ('reason', self.reason),
-                  ('control_rate_hz', configured),
-                  ('achieved_rate_hz', f'{rate.rate_hz:.1f}' if rate.cycles else ''),
-                  ('rate_shortfall_percent', f'{100 * shortfall:.1f}'),
-                  ('cycle_jitter_ms', f'{1e3 * rate.jitter_s:.2f}'),
-                  ('longest_cycle_ms', f'{1e3 * rate.longest_s:.1f}'),
-                  ('cycles', counts['cycles']),
-                  ('trajectories_accepted', counts['trajectories_accepted']),
-                  ('trajectories_rejected', counts['trajectories_rejected']),
-                  ('trajectories_too_long', counts['trajectories_too_long']),
-                  ('trajectories_superseded', self.intake.superseded),
-                  ('max_trajectory_points', MAX_TRAJECTORY_POINTS),
-                  ('last_rejection', self.last_rejection),
-                  ('stamps_skewed', counts['stamps_skewed']),
-                  ('last_stamp_skew_s', f'{self.last_stamp_skew_s:.3f}'),
-                  ('setpoint_clamps', counts['setpoint_clamps']),
-                  ('cycles_without_sync', counts['cycles_without_sync']),
-                  ('command_age_s', f'{now_s - self._last_command_s:.3f}')]
-        return item('bridge', level, message, 'bridge', values)
-
-    def _module_item(self, m: ModuleTrack, now_s: float, hw: str) -> DiagnosticItem:
-        heard = self._last_heard(m)
-        state = m.reported_state
-        if heard == -math.inf:
-            level, message = Level.STALE, 'no frames received'
-        elif m.stale:
-            level, message = Level.ERROR, f'stale: silent for {now_s - heard:.3f} s'
-        elif m.faulted:
-            level, message = Level.ERROR, m.fault_text
-        elif m.lag_cycles > LATE_FEEDBACK_CYCLES:
-            level, message = Level.WARN, f'feedback late by {m.lag_cycles} cycles'
-        else:
-            level, message = Level.OK, state.name if state is not None else 'ok'
-        fb, st = m.feedback, m.status
-        values = [('node_id', m.node_id), ('joint', m.joint or ''),
-                  ('state', state.name if state is not None else ''),
-                  ('fault_code', m.fault_code.name), ('age_s', f'{now_s - heard:.3f}'),
-                  ('feedback_lag_cycles', m.lag_cycles), ('late_replies', m.late_replies),
-                  ('feedback_frames', m.feedback_frames),
-                  ('unconfirmed_state', m.unconfirmed_state.name if m.unconfirmed_state
-                   else ''),
-                  ('unconfirmed_state_reports', m.unconfirmed_reports),
-                  ('position_rad', f'{fb.position:.4f}' if fb else ''),
-                  ('velocity_rad_s', f'{fb.velocity:.3f}' if fb else ''),
-                  ('torque_nm', f'{fb.torque:.3f}' if fb else ''),
-                  ('bus_voltage_v', f'{st.bus_voltage:.2f}' if st else ''),
-                  ('temperature_c', f'{st.temperature:.1f}' if st else '')]
-        return item(m.label, level, message, f'{hw}/node{m.node_id}', values)
+        """The bridge, the bus and every module, as diagnostic records (:mod:`.bridge_diagnostics`);
+        warnings about dropped or malformed frames cover the time since the previous call."""
+        return self._diagnostics.items(self, now_s)
 
     # -- shutdown ---------------------------------------------------------------------------
     def close(self) -> None:
@@ -765,13 +545,3 @@ class BridgeCore(ClosedOnExit):
             pass
         self.notifier.stop()
         self.bus.shutdown()
-
-
-
-@dataclasses.dataclass(frozen=True)
-class _Mark:
-    """Counters at the previous diagnostics call."""
-    time_s: float
-    counts: collections.Counter
-    bits: int
-    tx_queue_full: int

@@ -10,6 +10,7 @@ import dataclasses
 import math
 
 from snake_description.description import SnakeDescription, Surface
+from snake_description.parameter_checks import number_in_range, settings_fields
 
 from .friction import FRICTION_KINDS
 from .stepper import SnakeStepper
@@ -68,39 +69,31 @@ class SimSettings:
     @classmethod
     def from_mapping(cls, values: dict) -> SimSettings:
         """Build and check; raise ValueError naming the offending parameter."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(values) - names
-        if unknown:
-            raise ValueError(f'unknown parameters: {sorted(unknown)}')
-        merged = {**cls.defaults(), **values}
-        for field in dataclasses.fields(cls):   # an integer stands for a float (100 = 100.0)
-            value = merged[field.name]
-            if field.type == 'float' and isinstance(value, int) and not isinstance(value, bool):
-                merged[field.name] = float(value)
+        merged = settings_fields(cls, values)
         settings = cls(**merged)
         settings._check()
         return settings
 
     def _check(self) -> None:
-        _in_range('physics_rate_hz', self.physics_rate_hz, 50.0, 20000.0)
-        _in_range('publish_rate_hz', self.publish_rate_hz, 1.0, self.physics_rate_hz)
+        number_in_range('physics_rate_hz', self.physics_rate_hz, 50.0, 20000.0)
+        number_in_range('publish_rate_hz', self.publish_rate_hz, 1.0, self.physics_rate_hz)
         ratio = self.physics_rate_hz / self.publish_rate_hz
         if abs(ratio - round(ratio)) > 1e-9:
             raise ValueError(f'publish_rate_hz ({self.publish_rate_hz:g}) must divide '
                              f'physics_rate_hz ({self.physics_rate_hz:g})')
-        _in_range('markers_rate_hz', self.markers_rate_hz, 0.0, 100.0)
-        _in_range('diagnostics_rate_hz', self.diagnostics_rate_hz, 0.01, 100.0)
+        number_in_range('markers_rate_hz', self.markers_rate_hz, 0.0, 100.0)
+        number_in_range('diagnostics_rate_hz', self.diagnostics_rate_hz, 0.01, 100.0)
         for name in ('c_t', 'c_n', 'link_length', 'link_mass'):
-            _in_range(name, getattr(self, name), 0.0, math.inf)
+            number_in_range(name, getattr(self, name), 0.0, math.inf)
         if self.friction not in FRICTION_KINDS:
             raise ValueError(f'friction must be one of {FRICTION_KINDS}, got {self.friction!r}')
         if isinstance(self.links, bool) or not isinstance(self.links, int) \
                 or not (self.links == 0 or self.links >= 2):
             raise ValueError(f'links must be 0 (description) or an integer >= 2, '
                              f'got {self.links!r}')
-        _in_range('real_time_factor', self.real_time_factor, 1e-3, 1e3)
-        _in_range('command_timeout_s', self.command_timeout_s, 1e-3, 3600.0)
-        _in_range('input_wait_s', self.input_wait_s, 0.0, 60.0)
+        number_in_range('real_time_factor', self.real_time_factor, 1e-3, 1e3)
+        number_in_range('command_timeout_s', self.command_timeout_s, 1e-3, 3600.0)
+        number_in_range('input_wait_s', self.input_wait_s, 0.0, 60.0)
 
     @property
     def dt(self) -> float:
@@ -126,9 +119,3 @@ class SimSettings:
         """The dynamics core for ``description`` (already overridden) on this ground."""
         return SnakeStepper(description, self.ground(description), dt=self.dt,
                             friction=self.friction, paper_torque=self.paper_torque)
-
-
-def _in_range(name: str, value, low: float, high: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or not low <= value <= high:
-        raise ValueError(f'{name} must be a number in [{low:g}, {high:g}], got {value!r}')
