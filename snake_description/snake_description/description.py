@@ -67,7 +67,7 @@ class CanSpec:
 
 @dataclasses.dataclass(frozen=True)
 class GaitDefaults:
-    speed_per_omega: float     # m/s per rad/s (placeholder calibration)
+    speed_per_omega: float     # m/s per rad/s (calibrated by simulation: snake.yaml says how)
     yaw_rate_per_gamma: float  # (rad/s) per (rad/s * rad)
     max_omega: float           # rad/s
     amplitude_rate: float      # rad/s

@@ -41,6 +41,12 @@ ODOM_TOPIC = '/odom'
 # The model odometry (terrain_estimator: the base motion the model predicts from the
 # joints on the estimated ground), for a robot without motion capture.
 MODEL_ODOM_TOPIC = '/odom/model'
+# The terrain estimator's estimate (std_msgs/Float64MultiArray, one row, columns
+# TERRAIN_FRICTION_LAYOUT: 1/s, 1/s, -, -, -; layout.dim[0].label is the columns joined
+# by commas) under its node name, after each fit; gait_node's efficient mode follows it.
+TERRAIN_NODE = 'terrain_estimator'
+TERRAIN_FRICTION_LAYOUT = ('c_t', 'c_n', 'c_t_relative_std', 'c_n_relative_std', 'r_squared')
+TERRAIN_FRICTION_TOPIC = f'/{TERRAIN_NODE}/friction'
 MARKERS_TOPIC = '/snake_markers'
 CMD_VEL_TOPIC = '/cmd_vel'
 EMERGENCY_STOP_SERVICE = '~/emergency_stop'

@@ -58,3 +58,44 @@ def interpolate(times, positions, velocities, given, at) -> tuple[np.ndarray, np
                   + (3 * u2 - 2 * u) * v1)
     cubic = (np.asarray(given)[i] & np.asarray(given)[i + 1])[:, None]
     return np.where(cubic, hermite_q, linear_q), np.where(cubic, hermite_dq, linear_dq)
+
+
+def followed_points(messages) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points a controller follows from a sequence of trajectories, ``(times (T,),
+    positions rad (T, n), velocities rad/s (T, n), NaN where a point had none)``.
+
+    messages: ``(times (P,), positions (P, n), velocities (P, n) or None)`` with times on
+    one clock (any unit, absolute), in the order of their first points. Each message
+    replaces what came before from its first point on (the earlier points stay), as the
+    simulator's trajectory buffer and ros2_control's joint_trajectory_controller take a
+    new trajectory: so a message contributes its points before the next one's first.
+    """
+    kept = []
+    for k, (times, positions, velocities) in enumerate(messages):
+        times = np.asarray(times)
+        if k + 1 < len(messages):
+            keep = times < np.asarray(messages[k + 1][0])[0]
+            times, positions = times[keep], np.asarray(positions, dtype=float)[keep]
+            velocities = None if velocities is None else np.asarray(velocities, dtype=float)[keep]
+        positions = np.asarray(positions, dtype=float)
+        if len(times):
+            kept.append((times, positions, np.full_like(positions, np.nan) if velocities is None
+                         else np.asarray(velocities, dtype=float)))
+    if not kept:
+        return np.empty(0), np.empty((0, 0)), np.empty((0, 0))
+    times, positions, velocities = (np.concatenate([part[i] for part in kept]) for i in range(3))
+    # A point not after every earlier one (a message's clock went back) is dropped.
+    later = np.r_[True, times[1:] > np.maximum.accumulate(times)[:-1]]
+    return times[later], positions[later], velocities[later]
+
+
+def sample_followed(times, positions, velocities, at) -> np.ndarray:
+    """Positions rad (K, n) of :func:`followed_points`'s output at ``at`` (K,), on the
+    same clock as float seconds: the sampling rule of this module (cubic Hermite where
+    both points carry velocities), NaN outside the points' span."""
+    at = np.asarray(at, dtype=float)
+    times = np.asarray(times, dtype=float)
+    filled, given = with_slopes(times, positions, velocities)
+    q, _ = interpolate(times, positions, filled, given, at)
+    q[(at < times[0]) | (at > times[-1])] = np.nan
+    return q

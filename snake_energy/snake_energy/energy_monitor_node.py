@@ -154,9 +154,10 @@ class EnergyMonitorNode(Node):
                  if name in msg.joint_names]
         if len(order) != len(self._joint_names) or not msg.points:
             return
-        times, positions, _ = conversions.trajectory_to_arrays(msg)
+        times, positions, velocities = conversions.trajectory_to_arrays(msg)
         ns = Time.from_msg(msg.header.stamp).nanoseconds or self.get_clock().now().nanoseconds
-        self.tracking.push_reference((ns - self._epoch_ns) * 1e-9, times, positions[:, order])
+        self.tracking.push_reference((ns - self._epoch_ns) * 1e-9, times, positions[:, order],
+                                     velocities[:, order])
 
     def _on_odom(self, msg: Odometry) -> None:
         self._measured_odom_wall = time.monotonic()

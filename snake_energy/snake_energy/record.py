@@ -47,7 +47,8 @@ from .bags.writer import FLUSH_PERIOD_S
 # (snake_description.interface; a topic nobody publishes is not in the bag).
 DEFAULT_TOPICS = (interface.TRAJECTORY_TOPIC, interface.JOINT_STATES_TOPIC,
                   interface.ODOM_TOPIC, interface.MODEL_ODOM_TOPIC, interface.DIAGNOSTICS_TOPIC,
-                  *interface.ENERGY_TOPICS, *interface.TUNER_TOPICS)
+                  *interface.ENERGY_TOPICS, *interface.TUNER_TOPICS,
+                  interface.TERRAIN_FRICTION_TOPIC)
 GRAPH_POLL_PERIOD_S = 0.2
 # After a stop request, keep taking messages until none came for DRAIN_QUIET_S
 # (at most DRAIN_S): those the publishers sent before the signal and still in

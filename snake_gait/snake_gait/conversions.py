@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from snake_description import interface
 from snake_description.conversions import (  # noqa: F401  (re-exported)
     duration_to_seconds,
     joint_state_arrays,
@@ -41,3 +42,14 @@ def sample_to_trajectory(sample: GaitSample, joint_names, stamp) -> JointTraject
 def twist_to_command(msg) -> tuple[float, float]:
     """geometry_msgs/Twist -> (forward speed m/s along +x, yaw rate rad/s CCW)."""
     return float(msg.linear.x), float(msg.angular.z)
+
+
+def ground_estimate_values(msg) -> tuple[float, ...] | None:
+    """The terrain estimator's std_msgs/Float64MultiArray as the values of
+    ``interface.TERRAIN_FRICTION_LAYOUT`` (C_T 1/s, C_N 1/s, their relative standard
+    deviations, R^2), or None when its layout label or length is not that."""
+    columns = interface.TERRAIN_FRICTION_LAYOUT
+    label = msg.layout.dim[0].label if msg.layout.dim else ''
+    if label != ','.join(columns) or len(msg.data) != len(columns):
+        return None
+    return tuple(float(value) for value in msg.data)

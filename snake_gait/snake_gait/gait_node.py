@@ -17,7 +17,11 @@ Publishes its state on ``/diagnostics`` at 1 Hz.
 ``gait_mode:=efficient``: the energy study's gait map
 (:mod:`snake_gait.core.gait_map`) chooses alpha, beta and omega for a target
 speed on ``surface`` (its C_T/C_N): /cmd_vel linear.x while fresh, else the
-``target_speed`` parameter; angular.z still chooses gamma.
+``target_speed`` parameter; angular.z still chooses gamma. With ``follow_terrain``
+(default true) it subscribes the terrain estimator's ``/terrain_estimator/friction``
+(std_msgs/Float64MultiArray, columns ``interface.TERRAIN_FRICTION_LAYOUT``) and
+chooses for the estimated C_T/C_N while good estimates come (``ground_ratio`` and
+``ground_source`` in /diagnostics say which).
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
@@ -58,6 +63,7 @@ def _default_parameters(desc) -> dict:
         'ramp_time_s': desc.gait.ramp_time, 'amplitude_rate': desc.gait.amplitude_rate,
         'omega_rate': 2.0, 'cmd_vel_timeout_s': 0.5, 'autostart': True,
         'gait_mode': 'manual', 'target_speed': 0.0, 'surface': desc.default_surface,
+        'follow_terrain': True, 'terrain_timeout_s': 30.0, 'terrain_hysteresis': 0.25,
     }
 
 
@@ -81,6 +87,9 @@ _DESCRIPTIONS = {
     'gait_mode': 'manual (alpha, beta, omega parameters) or efficient (gait map picks them)',
     'target_speed': 'm/s, efficient mode: forward speed when no fresh /cmd_vel',
     'surface': 'efficient mode: surface name from the description (its C_T/C_N)',
+    'follow_terrain': 'efficient mode: use the terrain estimator\'s C_T/C_N while fresh and good',
+    'terrain_timeout_s': 's, a ground estimate older than this stops counting',
+    'terrain_hysteresis': 'relative change of the estimated C_T/C_N that re-targets the gait',
 }
 
 
@@ -118,6 +127,8 @@ class GaitNode(Node):
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, interface.DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Twist, interface.CMD_VEL_TOPIC, self._on_cmd_vel, commands)
+        self.create_subscription(Float64MultiArray, interface.TERRAIN_FRICTION_TOPIC,
+                                 self._on_ground_estimate, 10)
         self.create_service(SetBool, interface.ENABLE_SERVICE, self._on_enable)
         self._last_tick = self._now_s()
         self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_tick)
@@ -175,7 +186,18 @@ class GaitNode(Node):
         self._follow(self.commander.velocity_command(*conversions.twist_to_command(msg),
                                                      self._now_s()))
 
+    def _on_ground_estimate(self, msg: Float64MultiArray) -> None:
+        values = conversions.ground_estimate_values(msg)
+        if values is None:
+            self.get_logger().warning('terrain estimate without the layout '
+                                      f'{",".join(interface.TERRAIN_FRICTION_LAYOUT)}: ignored',
+                                      throttle_duration_sec=10.0)
+            return
+        self._follow(self.commander.ground_estimate(*values, self._now_s()))
+
     def _follow(self, decision: Decision) -> None:
+        for text in decision.notes:
+            self.get_logger().info(text)
         for text in decision.warnings:    # rate-limited by the commander
             self.get_logger().warning(text)
         if decision.target is not None:
@@ -217,6 +239,8 @@ class GaitNode(Node):
                 'cmd_vel_saturated': self.commander.cmd_vel_saturated,
                 'clamped_messages': self._clamped_messages,
                 'gait_mode': self.settings.gait_mode,
+                'ground_ratio': self.commander.ground.ratio,
+                'ground_source': self.commander.ground.source,
                 'published_messages': self._published,
             }, self.get_clock().now().to_msg()))
 

@@ -53,6 +53,46 @@ def test_target_speed_then_cmd_vel_choose_the_gait(launch_node, ros_node):
     assert 'back to target_speed' in process.output()
 
 
+def test_a_ground_estimate_retargets_the_efficient_gait(launch_node, ros_node):
+    """The terrain estimator's /terrain_estimator/friction (its layout, published here by
+    the test) moves efficient mode to the map's gait for the estimated C_T/C_N; a
+    message without the layout is ignored with a warning."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+
+    def latest():
+        for array in reversed(diagnostics):
+            for status in array.status:
+                if status.name == 'snake_gait: gait_node':
+                    return {kv.key: kv.value for kv in status.values}
+        return {}
+
+    def shows(gait, source):
+        values = latest()
+        return values and values['ground_source'] == source and all(
+            abs(float(values[k]) - getattr(gait, k)) < 2e-3 for k in ('alpha', 'beta', 'omega'))
+
+    process = launch_node('snake_gait', 'gait_node', params=dict(
+        gait_mode='efficient', target_speed=0.1, surface='paper_efficient',
+        amplitude_rate=50.0, omega_rate=50.0, ramp_time_s=0.2))
+    assert ros_node.spin_until(lambda: shows(expected(0.1), 'surface paper_efficient'),
+                               timeout=20.0), (latest(), process.output())
+    publisher = ros_node.create_publisher(Float64MultiArray, interface.TERRAIN_FRICTION_TOPIC, 10)
+    assert ros_node.wait_for_match(publisher, timeout=10.0)
+    publisher.publish(Float64MultiArray(data=[1.0, 2.0, 0.0, 0.0, 1.0]))     # no layout
+    low = load_description().surface('low_ratio')
+    estimate = Float64MultiArray(data=[low.c_t, low.c_n, 0.01, 0.01, 0.995])
+    estimate.layout.dim = [MultiArrayDimension(label=','.join(interface.TERRAIN_FRICTION_LAYOUT),
+                                               size=5, stride=5)]
+    timer = ros_node.create_timer(0.5, lambda: publisher.publish(estimate))
+    assert ros_node.spin_until(lambda: shows(expected(0.1, 'low_ratio'), 'terrain_estimator'),
+                               timeout=15.0), (latest(), process.output())
+    ros_node.destroy_timer(timer)
+    assert float(latest()['ground_ratio']) == pytest.approx(low.ratio)
+    assert 'terrain estimate without the layout' in process.output()
+    assert 'ground: C_T/C_N 0.01 from terrain_estimator' in process.output()
+
+
 def test_unknown_surface_is_refused_at_start(launch_node):
     process = launch_node('snake_gait', 'gait_node', params=dict(gait_mode='efficient',
                                                                  surface='ice'))

@@ -258,7 +258,7 @@ def _gait_map(args, description, base, evaluate, pmap, factory, folder):
                                        bounds=bounds, evaluate=evaluate)
     command = ' '.join(['study gait-map'] + (sys.argv[2:] if len(sys.argv) > 2 else []))
     document = map_document(base.n_links, base.link_length, base.link_mass, entries,
-                            generated_by=command,
+                            generated_by=command, c_n=base.c_n,
                             notes=f'{base.mode} mode, C_N = {base.c_n} 1/s, C_T = ratio * C_N, '
                                   f'shape optimised at omega 2 rad/s (J = P_in/V^2), dt {base.dt} s')
     GaitMap.from_mapping(document)       # check before writing

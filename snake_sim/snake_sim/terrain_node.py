@@ -57,7 +57,7 @@ from .core.terrain import (
 )
 
 DIAGNOSTIC_NAME = 'snake_sim: terrain_estimator'
-ARRAY_LAYOUT = 'c_t,c_n,c_t_relative_std,c_n_relative_std,r_squared'
+ARRAY_LAYOUT = ','.join(interface.TERRAIN_FRICTION_LAYOUT)
 FEEDBACK_DEPTH = 200
 
 _PARAMETERS = {
@@ -102,6 +102,7 @@ class TerrainEstimatorNode(Node):
         self._epoch_ns: int | None = None
 
         self._odometry = OdometryChain(1.0 / values['model_odom_rate_hz'], self._burn_in_s)
+        # ~/friction under the node name: interface.TERRAIN_FRICTION_TOPIC
         self._array_pub = self.create_publisher(Float64MultiArray, '~/friction', 10)
         # A window's samples go out at once: deep enough for a period's worth.
         self._odom_pub = self.create_publisher(Odometry, interface.MODEL_ODOM_TOPIC, QoSProfile(

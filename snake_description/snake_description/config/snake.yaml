@@ -38,12 +38,11 @@ joints:
   stop_damping: 0.8        # N*m*s/rad
 
 servo:
-  # PD servo model used by snake_sim's servo mode and the module emulator:
+  # PD servo law of snake_sim's servo mode and the module emulator alike
+  # (snake_description/servo_law.py):
   #   tau = clip(kp*(q_ref - q) + kd*(dq_ref - dq), lower(dq), upper(dq))
-  # snake_sim (core/servo.py) bounds it by the torque-speed envelope of a geared
-  # DC motor (+-torque_limit braking, torque_limit*(1 - |dq|/velocity_limit)
-  # driving); the emulator's fixed-load servo (snake_hw_bridge servo_model.py)
-  # by the symmetric +-torque_limit, with |dq| <= velocity_limit.
+  # bounded by the torque-speed envelope of a geared DC motor (+-torque_limit
+  # braking, torque_limit*(1 - |dq|/velocity_limit) driving).
   kp: 20.0                 # N*m/rad
   kd: 0.5                  # N*m*s/rad
   rotor_inertia: 0.0       # kg*m^2 reflected at the joint (0 = ignore)

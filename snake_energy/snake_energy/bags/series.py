@@ -19,7 +19,7 @@ from typing import Iterable
 
 import numpy as np
 
-from snake_description import interface
+from snake_description import interface, trajectory_sampling
 from snake_description.serpenoid_params import SerpenoidParams
 
 from .clocks import CLOCK_TOLERANCE_NS, TopicClocks, duration_to_ns, stamp_to_ns
@@ -60,26 +60,27 @@ class Odometry:
 
 @dataclasses.dataclass(frozen=True)
 class TrajectoryReference:
-    """The commanded joint angles as a trajectory controller would follow them.
+    """The commanded joint angles as the simulator's trajectory buffer and a trajectory
+    controller follow them (:mod:`snake_description.trajectory_sampling`).
 
-    knots_ns (K,) and positions rad (K, n), joints in the joint-state order.
-    Each message's points (stamp + time_from_start) apply until the next
-    message's stamp, which supersedes them; linear interpolation between.
+    knots_ns (K,), positions rad (K, n) and velocities rad/s (K, n, NaN where a point
+    had none), joints in the joint-state order: each message's points until the next
+    message's first point, which supersedes them; cubic Hermite between points with
+    velocities, else linear.
     """
     knots_ns: np.ndarray
     positions: np.ndarray
+    velocities: np.ndarray
 
     def shifted(self, ns: int) -> TrajectoryReference:
         return dataclasses.replace(self, knots_ns=self.knots_ns + ns)
 
     def at(self, t_ns: np.ndarray) -> np.ndarray:
         """rad (T, n) at t_ns (T,); NaN outside the knots' time span."""
-        t = np.asarray(t_ns, dtype=np.int64)
-        x = (t - self.knots_ns[0]).astype(float)
-        knots = (self.knots_ns - self.knots_ns[0]).astype(float)
-        q = np.column_stack([np.interp(x, knots, column) for column in self.positions.T])
-        q[(t < self.knots_ns[0]) | (t > self.knots_ns[-1])] = np.nan
-        return q
+        origin = self.knots_ns[0]    # seconds from it: float epoch seconds would lose ~0.2 us
+        return trajectory_sampling.sample_followed(
+            (self.knots_ns - origin) * 1e-9, self.positions, self.velocities,
+            (np.asarray(t_ns, dtype=np.int64) - origin) * 1e-9)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,38 +179,32 @@ def read_odometry(bag: BagReader, topic: str, clocks: TopicClocks) -> Odometry |
 
 def read_reference(bag: BagReader, topic: str, joint_names: tuple, clocks: TopicClocks,
                    warnings: list) -> TrajectoryReference | None:
-    messages = []   # (header stamp ns, log ns, [(offset ns, positions in joint-state order)])
+    messages = []   # (header stamp ns, log ns, offsets ns (P,), positions (P, n), velocities)
     for log_time, msg in _read_topic(bag, topic):
         try:
             columns = [list(msg.joint_names).index(name) for name in joint_names]
         except ValueError:
             continue
-        points = [(duration_to_ns(p.time_from_start), np.asarray(p.positions)[columns])
-                  for p in msg.points if len(p.positions) == len(msg.joint_names)]
+        points = [p for p in msg.points if len(p.positions) == len(msg.joint_names)]
         if points:
-            messages.append((stamp_to_ns(msg.header.stamp), log_time, points))
+            messages.append((stamp_to_ns(msg.header.stamp), log_time,
+                             np.array([duration_to_ns(p.time_from_start) for p in points]),
+                             np.array([np.asarray(p.positions)[columns] for p in points]),
+                             np.array([np.asarray(p.velocities)[columns]
+                                       if len(p.velocities) == len(msg.joint_names)
+                                       else np.full(len(columns), np.nan) for p in points])))
     if not messages:
         if bag.topics.get(topic):
             warnings.append(f'{topic}: no trajectory for the joints {", ".join(joint_names)}; '
                             'no reference or tracking error')
         return None
     starts = clocks.choose(topic, [m[0] for m in messages], [m[1] for m in messages])
-    order = np.argsort(starts, kind='stable')
-    knots, positions = [], []
-    for rank, index in enumerate(order):
-        start = starts[index]
-        superseded_at = starts[order[rank + 1]] if rank + 1 < len(order) else None
-        for offset, q in messages[index][2]:
-            t = start + offset
-            if superseded_at is not None and t >= superseded_at:
-                break
-            if knots and t <= knots[-1]:
-                continue
-            knots.append(t)
-            positions.append(q)
+    order = np.argsort(starts + np.array([m[2][0] for m in messages]), kind='stable')
+    knots, positions, velocities = trajectory_sampling.followed_points(
+        [(starts[k] + messages[k][2], messages[k][3], messages[k][4]) for k in order])
     if len(knots) < 2:
         return None
-    return TrajectoryReference(np.array(knots, dtype=np.int64), np.array(positions, dtype=float))
+    return TrajectoryReference(knots.astype(np.int64), positions, velocities)
 
 
 def read_diagnostics(bag: BagReader, topic: str, clocks: TopicClocks):

@@ -5,10 +5,11 @@ trajectory messages it hears (``JointTrajectory``: a start time, points at
 ``time_from_start``) and the measured joint angles, on one clock (message
 stamps, s), and asks for the error over the energy figures' averaging window.
 
-The reference is followed as a trajectory controller (and the bag report,
-``snake_energy.bags.series.TrajectoryReference``) does: each message's points
-apply from its start until the next message's start, which supersedes them;
-linear interpolation between the points. The error is the RMS of
+The reference is followed as the simulator's trajectory buffer, a trajectory
+controller and the bag report (``snake_energy.bags.series.TrajectoryReference``)
+do, by the one rule of :mod:`snake_description.trajectory_sampling`: each
+message replaces the points before it from its first point on; cubic Hermite
+between points with velocities, else linear. The error is the RMS of
 ``q - q_ref`` over joints and time (time integral of the per-sample mean
 square by the trapezoid rule over the joint states in the window), the
 amplitude the median over joints of half the reference's peak-to-peak swing
@@ -22,6 +23,8 @@ import math
 
 import numpy as np
 
+from snake_description import trajectory_sampling
+
 from .figures import window_mean
 
 NAN = math.nan
@@ -34,23 +37,25 @@ class TrackingWindow:
         if not (math.isfinite(window_s) and window_s > 0):
             raise ValueError(f'window_s must be a positive finite number, got {window_s!r}')
         self.window_s = float(window_s)
-        self._references: collections.deque = collections.deque()  # (start s, t (P,), q (P, n))
+        self._references: collections.deque = collections.deque()  # (start s, t, q, dq)
         self._measured: collections.deque = collections.deque()    # (t s, q (n,))
 
     def reset(self) -> None:
         self._references.clear()
         self._measured.clear()
 
-    def push_reference(self, start_s: float, times_s, positions) -> None:
-        """One trajectory: start s, point times s after it (P,), positions rad (P, n)."""
+    def push_reference(self, start_s: float, times_s, positions, velocities=None) -> None:
+        """One trajectory: start s, point times s after it (P,), positions rad (P, n),
+        velocities rad/s (P, n), NaN rows or None where the points have none."""
         times = np.asarray(times_s, dtype=float).reshape(-1)
         q = np.asarray(positions, dtype=float).reshape(len(times), -1)
         if len(times) == 0 or not (np.all(np.isfinite(times)) and np.all(np.isfinite(q))):
             return
+        dq = None if velocities is None else np.asarray(velocities, dtype=float).reshape(q.shape)
         start = float(start_s)
         if self._references and start < self._references[-1][0]:
             self._references.clear()     # the sender's clock went back (a restart)
-        self._references.append((start, start + times, q))
+        self._references.append((start, start + times, q, dq))
         while len(self._references) > 1 and \
                 self._references[1][0] <= self._newest() - self.window_s - 1.0:
             self._references.popleft()
@@ -72,28 +77,12 @@ class TrackingWindow:
     def reference_at(self, t) -> np.ndarray:
         """rad (T, n) at times t (T,); NaN where no trajectory covers t."""
         t = np.asarray(t, dtype=float).reshape(-1)
-        knots_t, knots_q = self._knots()
+        knots_t, knots_q, knots_dq = trajectory_sampling.followed_points(
+            [(times, q, dq) for _, times, q, dq in self._references])
         if len(knots_t) == 0:
             width = self._references[-1][2].shape[1] if self._references else 0
             return np.full((len(t), width), NAN)
-        q = np.column_stack([np.interp(t, knots_t, column) for column in knots_q.T])
-        q[(t < knots_t[0]) | (t > knots_t[-1])] = NAN
-        return q
-
-    def _knots(self):
-        """(times, positions) of every message's points before the next message's start."""
-        times, positions, last = [], [], -math.inf
-        references = list(self._references)
-        for k, (_, t, q) in enumerate(references):
-            until = references[k + 1][0] if k + 1 < len(references) else math.inf
-            keep = (t < until) & (t > last)
-            if keep.any():
-                times.append(t[keep])
-                positions.append(q[keep])
-                last = float(t[keep][-1])
-        if not times:
-            return np.empty(0), np.empty((0, 0))
-        return np.concatenate(times), np.concatenate(positions)
+        return trajectory_sampling.sample_followed(knots_t, knots_q, knots_dq, t)
 
     def error(self, start_s: float, end_s: float) -> tuple[float, float]:
         """(RMS error rad, amplitude rad) over [start_s, end_s]; NaN where it cannot be had

@@ -74,3 +74,24 @@ def test_a_restart_drops_the_history():
     assert all(math.isnan(v) for v in window.error(0.0, 1.0))
     with pytest.raises(ValueError, match='window_s'):
         TrackingWindow(0.0)
+
+
+def test_the_monitor_and_the_bag_report_follow_one_reference_alike():
+    """The same trajectories (with velocities) read by the live monitor's window and by the
+    report's TrajectoryReference (stamps in ns) give the same reference, the Hermite one
+    between points (within 1e-5 rad of the serpenoid itself; the chords are 6e-4 off)."""
+    from snake_description import trajectory_sampling
+    from snake_energy.bags.series import TrajectoryReference
+    points = np.arange(0.0, 0.5 + 1e-9, 0.02)
+    window, messages = TrackingWindow(10.0), []
+    for start in np.arange(0.0, 3.0, 0.02):
+        t = start + points
+        dq = 2 * ALPHA * OMEGA * np.cos(OMEGA * t[:, None] + np.arange(N) * BETA)
+        window.push_reference(start, points, serpenoid(t), dq)
+        messages.append((np.round(t * 1e9).astype(np.int64), serpenoid(t), dq))
+    knots, positions, velocities = trajectory_sampling.followed_points(messages)
+    report = TrajectoryReference(knots, positions, velocities)
+    at = np.linspace(0.1, 2.9, 1001)
+    live = window.reference_at(at)
+    np.testing.assert_allclose(report.at(np.round(at * 1e9).astype(np.int64)), live, atol=1e-9)
+    assert np.abs(live - serpenoid(at)).max() < 1e-5

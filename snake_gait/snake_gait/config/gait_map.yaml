@@ -3,6 +3,7 @@ schema_version: 1
 generated_by: study gait-map --periods 1 --quiet
 notes: servo mode, C_N = 10.0 1/s, C_T = ratio * C_N, shape optimised at omega 2 rad/s
   (J = P_in/V^2), dt 0.001 s
+c_n: 10.0
 robot:
   n_links: 9
   link_length: 0.1

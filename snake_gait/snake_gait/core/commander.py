@@ -12,7 +12,14 @@ and log lines). Inputs, each with the node's clock time ``now_s`` (s):
   energy study's gait map on the settings' surface, and gamma from the same
   yaw-rate formula (one formula for both modes);
 - a tick: a command older than ``cmd_vel_timeout_s`` is stale, and the wave stops
-  (manual) or goes back to ``target_speed`` (efficient).
+  (manual) or goes back to ``target_speed`` (efficient); a ground estimate older than
+  ``terrain_timeout_s`` stops counting;
+- a ground estimate (the terrain estimator's C_T, C_N, their relative standard
+  deviations and the fit's R^2): with ``follow_terrain``, efficient mode chooses its
+  gait for the estimated C_T/C_N instead of the surface's, once the estimate is good
+  (R^2 >= :data:`MIN_R_SQUARED`, ratio uncertainty <= :data:`MAX_RATIO_RELATIVE_STD`)
+  and has moved by more than ``terrain_hysteresis`` (relative) from the ratio the gait
+  was chosen for. The generator's slew limits carry the gait over.
 
 Each returns a :class:`Decision`: the generator's new target (None: keep it) and
 the warnings to log, already rate-limited here (a node logging them from one call
@@ -32,16 +39,31 @@ from .steering import LinearSteering
 # Parameters that choose the gait's shape and speed directly.
 SHAPE_PARAMETERS = frozenset({'alpha', 'beta', 'gamma', 'omega', 'a', 'b', 'c', 'shape_mode'})
 # Parameters that re-target the efficient mode.
-EFFICIENT_PARAMETERS = frozenset({'gait_mode', 'target_speed', 'surface'})
+EFFICIENT_PARAMETERS = frozenset({'gait_mode', 'target_speed', 'surface', 'follow_terrain'})
 # s between repeats of one kind of warning (a publisher of bad commands repeats at its rate).
 CMD_VEL_IGNORED_REPEAT_S = 1.0
 RATIO_CLAMPED_REPEAT_S = 10.0
+TERRAIN_IGNORED_REPEAT_S = 10.0
+# A ground estimate is followed only when its fit explains this share of the torque
+# variance (the terrain estimator's own 'poor fit' bound) and the ratio C_T/C_N is known
+# to this relative standard deviation (sqrt of the sum of the two squared).
+MIN_R_SQUARED = 0.9
+MAX_RATIO_RELATIVE_STD = 0.25
+
+
+@dataclasses.dataclass(frozen=True)
+class Ground:
+    """The C_T/C_N the efficient gait is chosen for, and where it came from."""
+    ratio: float
+    source: str            # 'surface <name>' or 'terrain_estimator'
+    stamp_s: float = math.nan   # s, node clock, of the estimate (surface: NaN)
 
 
 @dataclasses.dataclass(frozen=True)
 class Decision:
     target: SerpenoidParams | None = None     # the generator's new target; None: keep
     warnings: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()               # what changed and why, for the log (info)
 
 
 class GaitCommander:
@@ -68,6 +90,9 @@ class GaitCommander:
         self.cmd_vel_stamp: float | None = None    # s, node clock, of the command in force
         self.cmd_vel_saturated = False
         self._last_warning_s: dict[str, float] = {}
+        self.estimate: Ground | None = None        # the last good ground estimate
+        self.ground: Ground = self._surface_ground()   # what the efficient gait is for
+        self._command = (settings.target_speed, 0.0)   # m/s, rad/s the efficient gait is for
 
     @property
     def cmd_vel_active(self) -> bool:
@@ -123,8 +148,35 @@ class GaitCommander:
         self.cmd_vel_stamp = now_s
         return self._decide(target, warnings)
 
+    def ground_estimate(self, c_t: float, c_n: float, c_t_relative_std: float,
+                        c_n_relative_std: float, r_squared: float, now_s: float) -> Decision:
+        """The terrain estimator's estimate: C_T, C_N (1/s), their relative standard
+        deviations and the fit's R^2 (see the module doc)."""
+        values = (c_t, c_n, c_t_relative_std, c_n_relative_std, r_squared)
+        if not all(math.isfinite(v) for v in values) or c_t <= 0 or c_n <= 0:
+            reason = f'not a ground estimate: {values}'
+        elif r_squared < MIN_R_SQUARED:
+            reason = f'poor fit (R^2 {r_squared:.3f} < {MIN_R_SQUARED})'
+        elif math.hypot(c_t_relative_std, c_n_relative_std) > MAX_RATIO_RELATIVE_STD:
+            reason = (f'C_T/C_N uncertain (relative std '
+                      f'{math.hypot(c_t_relative_std, c_n_relative_std):.2f} > '
+                      f'{MAX_RATIO_RELATIVE_STD})')
+        else:
+            reason = None
+        if reason is not None:
+            return Decision(warnings=self._throttled(
+                'terrain', f'ground estimate ignored: {reason}', now_s, TERRAIN_IGNORED_REPEAT_S))
+        self.estimate = Ground(c_t / c_n, 'terrain_estimator', now_s)
+        return self._follow_ground(now_s)
+
     def tick(self, now_s: float) -> Decision:
-        """Time passes: a stale command gives the gait back to the parameters."""
+        """Time passes: a stale command gives the gait back to the parameters; a stale
+        ground estimate gives efficient mode back to the surface's ratio."""
+        if self.ground.source == 'terrain_estimator' and \
+                now_s - self.ground.stamp_s > self.settings.terrain_timeout_s:
+            decision = self._follow_ground(now_s)
+            if decision.target is not None or decision.notes:
+                return decision
         if self.cmd_vel_stamp is None or now_s - self.cmd_vel_stamp <= \
                 self.settings.cmd_vel_timeout_s:
             return Decision()
@@ -137,11 +189,42 @@ class GaitCommander:
                             ('/cmd_vel stale: stopping the wave (omega -> 0)',))
 
     # -- efficient mode -------------------------------------------------------------
+    def _surface_ground(self) -> Ground:
+        surface = self._desc.surface(self.settings.surface or None)
+        return Ground(surface.ratio, f'surface {surface.name}')
+
+    def _ground_now(self, now_s: float) -> Ground:
+        """The estimate while it is fresh and followed, else the surface's ratio."""
+        estimate = self.estimate
+        if self.settings.follow_terrain and estimate is not None and \
+                now_s - estimate.stamp_s <= self.settings.terrain_timeout_s:
+            return estimate
+        return self._surface_ground()
+
+    def _follow_ground(self, now_s: float) -> Decision:
+        """Re-target efficient mode when the ground it is for has changed enough."""
+        ground = self._ground_now(now_s)
+        moved = abs(math.log(ground.ratio / self.ground.ratio)) > \
+            math.log1p(self.settings.terrain_hysteresis)
+        if ground.source == self.ground.source and not moved:
+            self.ground = dataclasses.replace(self.ground, stamp_s=ground.stamp_s)   # fresh
+            return Decision()
+        note = (f'ground: C_T/C_N {ground.ratio:.3g} from {ground.source} '
+                f'(was {self.ground.ratio:.3g} from {self.ground.source})')
+        if self.settings.gait_mode != 'efficient':
+            self.ground = ground
+            return Decision(notes=(note,))
+        target, _, warnings = self._efficient(*self._command, now_s)
+        decision = self._decide(target, warnings)
+        return dataclasses.replace(decision, notes=(note,))
+
     def _efficient(self, speed: float, yaw_rate: float, now_s: float):
         """(target, saturated, warnings): the map's gait for speed m/s, yaw rate rad/s."""
         if not math.isfinite(yaw_rate):
             raise ValueError(f'non-finite velocity command: speed={speed}, yaw_rate={yaw_rate}')
-        ratio = self._desc.surface(self.settings.surface or None).ratio
+        self.ground = self._ground_now(now_s)
+        self._command = (speed, yaw_rate)
+        ratio = self.ground.ratio
         lookup = dict(position_limit=self._desc.limits.position,
                       max_omega=self._desc.gait.max_omega)
         found = self._gait_map.lookup(ratio, speed, **lookup)

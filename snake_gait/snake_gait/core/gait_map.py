@@ -46,11 +46,16 @@ class MapLookup:
     ratio_clamped: bool    # the ratio was outside the map's range
 
 
+# C_N (1/s) of the study's grounds when a map does not say (maps written before it did).
+DEFAULT_MAP_C_N = 10.0
+
+
 @dataclasses.dataclass(frozen=True)
 class GaitMap:
     n_links: int
     entries: tuple         # MapEntry, sorted by ratio
     source: str = '<memory>'
+    c_n: float = DEFAULT_MAP_C_N   # 1/s, the grounds' C_N (C_T = ratio * C_N): its powers'
 
     @classmethod
     def from_mapping(cls, data, source: str = '<memory>') -> GaitMap:
@@ -88,7 +93,11 @@ class GaitMap:
             fail('every entry must use the same omega calibration points')
         if len({e.ratio for e in entries}) != len(entries):
             fail('ratios must be distinct')
-        return cls(n_links, tuple(entries), source)
+        c_n = data.get('c_n', DEFAULT_MAP_C_N)
+        if isinstance(c_n, bool) or not isinstance(c_n, (int, float)) or not (
+                math.isfinite(c_n) and c_n > 0):
+            fail(f'c_n must be a number > 0, got {c_n!r}')
+        return cls(n_links, tuple(entries), source, float(c_n))
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> GaitMap:
@@ -132,6 +141,25 @@ class GaitMap:
         # A curve that flattens (servo saturation) is made monotone so that it inverts.
         return omega, np.maximum.accumulate(np.concatenate([[0.0], np.maximum(speed, 0.0)]))
 
+    def predicted_power(self, ratio: float, speed: float, c_n: float | None = None) -> float:
+        """W, the study's mean input power of :meth:`lookup`'s gait at this speed (m/s) on
+        ground of this C_T/C_N and C_N (1/s; default the map's): the energy per distance
+        squared, J = P_in / V^2 (nearly constant along omega), interpolated in omega and
+        log ratio, times V^2, scaled by C_N / the map's C_N (viscous friction's power is
+        linear in the coefficients at given kinematics, and the speed a gait reaches
+        depends on their ratio only, while the links' inertia is small). NaN for a map
+        without power figures."""
+        found = self.lookup(ratio, speed)
+        lo, hi, w, _ = self._weights(ratio)
+
+        def cost(entry):
+            if not entry.power_in:
+                return math.nan
+            per_distance = np.array(entry.power_in) / np.maximum(np.array(entry.speed), 1e-12) ** 2
+            return float(np.interp(abs(found.gait.omega), entry.omega, per_distance))
+        scale = 1.0 if c_n is None else c_n / self.c_n
+        return ((1 - w) * cost(self.entries[lo]) + w * cost(self.entries[hi])) * speed * speed * scale
+
     def lookup(self, ratio: float, speed: float, *, position_limit: float = math.inf,
                max_omega: float = math.inf, gamma: float = 0.0) -> MapLookup:
         """The gait for a target forward speed (m/s; negative reverses the wave).
@@ -159,12 +187,13 @@ class GaitMap:
 
 
 def map_document(n_links: int, link_length: float, link_mass: float, entries, *,
-                 generated_by: str, notes: str = '') -> dict:
+                 generated_by: str, notes: str = '', c_n: float = DEFAULT_MAP_C_N) -> dict:
     """The YAML-ready mapping of a map (what :meth:`GaitMap.from_mapping` reads)."""
     return {
         'schema_version': SCHEMA_VERSION,
         'generated_by': generated_by,
         'notes': notes,
+        'c_n': c_n,
         'robot': {'n_links': n_links, 'link_length': link_length, 'link_mass': link_mass},
         'entries': [{'ratio': e.ratio, 'alpha': e.alpha, 'beta': e.beta,
                      'omega': list(e.omega), 'speed': list(e.speed),

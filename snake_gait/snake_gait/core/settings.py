@@ -35,6 +35,12 @@ class GaitSettings:
         speed on ``surface``: /cmd_vel linear.x while fresh, else target_speed).
     target_speed: m/s, forward speed in efficient mode without a fresh /cmd_vel.
     surface: a surface name of the description ('' = its default).
+    follow_terrain: efficient mode takes C_T/C_N from the terrain estimator's fresh,
+        good estimates instead of ``surface``'s.
+    terrain_timeout_s: s after the last good estimate that it stops counting (the
+        surface's ratio again).
+    terrain_hysteresis: relative change of the estimated C_T/C_N from the one the gait
+        was chosen for that re-targets it (smaller changes keep the gait).
     """
     shape_mode: str
     alpha: float
@@ -55,6 +61,9 @@ class GaitSettings:
     gait_mode: str = 'manual'
     target_speed: float = 0.0
     surface: str = ''
+    follow_terrain: bool = True
+    terrain_timeout_s: float = 30.0
+    terrain_hysteresis: float = 0.25
 
     @classmethod
     def from_mapping(cls, values: dict, *, n_links: int, position_limit: float,
@@ -74,7 +83,8 @@ class GaitSettings:
 
     def _check(self, *, n_links: int, position_limit: float, max_omega: float) -> None:
         for name in ('alpha', 'beta', 'gamma', 'omega', 'a', 'b', 'c', 'rate_hz', 'horizon_s',
-                     'ramp_time_s', 'amplitude_rate', 'omega_rate', 'cmd_vel_timeout_s'):
+                     'ramp_time_s', 'amplitude_rate', 'omega_rate', 'cmd_vel_timeout_s',
+                     'terrain_timeout_s', 'terrain_hysteresis'):
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise ValueError(f'{name} must be finite, got {value}')
@@ -82,6 +92,10 @@ class GaitSettings:
             raise ValueError(f'gait_mode must be one of {GAIT_MODES}, got {self.gait_mode!r}')
         if not math.isfinite(self.target_speed):
             raise ValueError(f'target_speed must be finite, got {self.target_speed}')
+        if not isinstance(self.follow_terrain, bool):
+            raise ValueError(f'follow_terrain must be true or false, got {self.follow_terrain!r}')
+        _in_range('terrain_timeout_s', self.terrain_timeout_s, 0.0, math.inf, low_open=True)
+        _in_range('terrain_hysteresis', self.terrain_hysteresis, 0.0, 10.0)
         if self.shape_mode not in SHAPE_MODES:
             raise ValueError(f'shape_mode must be one of {SHAPE_MODES}, got {self.shape_mode!r}')
         _in_range('rate_hz', self.rate_hz, 0.0, 1000.0, low_open=True)

@@ -86,3 +86,54 @@ def test_an_unloadable_map_or_unknown_surface_is_refused_with_a_reason():
     commander = GaitCommander(ROBOT, MANUAL, load_gait_map=broken)   # manual needs no map
     with pytest.raises(ValueError, match='surface'):
         commander.check(dataclasses.replace(MANUAL, surface='lava'))
+
+
+def test_efficient_mode_follows_a_good_ground_estimate_with_hysteresis_and_timeout():
+    """Issue 13: the gait for the estimated C_T/C_N (the map's shape there) once a good
+    estimate comes; small moves of the estimate keep the gait, a stale one gives it back
+    to the surface, poor or uncertain fits are ignored with a (throttled) warning."""
+    gait_map = GaitMap.load()
+    commander = GaitCommander(ROBOT, EFFICIENT)
+    start = commander.start(0.0).target
+    surface_ratio = ROBOT.surface(EFFICIENT.surface or None).ratio
+    assert commander.ground.source.startswith('surface') and commander.ground.ratio == surface_ratio
+    low = ROBOT.surface('low_ratio')                                  # C_T/C_N = 0.01
+    decision = commander.ground_estimate(low.c_t, low.c_n, 0.02, 0.02, 0.99, now_s=1.0)
+    expected = gait_map.lookup(low.ratio, EFFICIENT.target_speed,
+                               position_limit=ROBOT.limits.position,
+                               max_omega=ROBOT.gait.max_omega).gait
+    assert (decision.target.alpha, decision.target.beta, decision.target.omega) == pytest.approx(
+        (expected.alpha, expected.beta, expected.omega))
+    assert (decision.target.alpha, decision.target.beta) != pytest.approx((start.alpha, start.beta))
+    assert commander.ground.source == 'terrain_estimator'
+    assert commander.ground.ratio == pytest.approx(low.ratio)
+    assert decision.notes and 'terrain_estimator' in decision.notes[0]
+    # Within the hysteresis band: the gait stays; beyond it: re-targeted.
+    assert commander.ground_estimate(low.c_t * 1.1, low.c_n, 0.02, 0.02, 0.99, 2.0).target is None
+    moved = commander.ground_estimate(low.c_t * 2.0, low.c_n, 0.02, 0.02, 0.99, 3.0)
+    assert moved.target is not None and commander.ground.ratio == pytest.approx(2 * low.ratio)
+    # Poor or uncertain estimates are ignored, warned about once per 10 s.
+    poor = commander.ground_estimate(1.0, 1.0, 0.02, 0.02, 0.5, 4.0)
+    assert poor.target is None and 'poor fit' in poor.warnings[0]
+    assert commander.ground_estimate(1.0, 1.0, 0.5, 0.5, 0.99, 5.0).warnings == ()
+    assert 'uncertain' in commander.ground_estimate(1.0, 1.0, 0.5, 0.5, 0.99, 15.0).warnings[0]
+    assert commander.ground_estimate(math.nan, 1.0, 0.0, 0.0, 1.0, 30.0).target is None
+    # The estimate goes stale: back to the surface's ratio and the start's gait.
+    assert commander.tick(3.0 + EFFICIENT.terrain_timeout_s).target is None
+    stale = commander.tick(3.0 + EFFICIENT.terrain_timeout_s + 0.1)
+    assert stale.target == start and commander.ground.ratio == surface_ratio
+    # follow_terrain off: estimates are kept for the record but do not move the gait.
+    fixed = GaitCommander(ROBOT, dataclasses.replace(EFFICIENT, follow_terrain=False))
+    fixed.start(0.0)
+    assert fixed.ground_estimate(low.c_t, low.c_n, 0.02, 0.02, 0.99, 1.0).target is None
+    assert fixed.ground.ratio == surface_ratio
+
+
+@pytest.mark.parametrize('name, value', [('terrain_timeout_s', 0.0), ('terrain_timeout_s', math.nan),
+                                         ('terrain_hysteresis', -0.1), ('follow_terrain', 1)])
+def test_terrain_settings_are_checked(name, value):
+    values = dataclasses.asdict(dataclasses.replace(EFFICIENT, **{name: value}))
+    with pytest.raises(ValueError, match=name):
+        GaitSettings.from_mapping(values, n_links=ROBOT.n_links,
+                                  position_limit=ROBOT.limits.position,
+                                  max_omega=ROBOT.gait.max_omega)

@@ -100,7 +100,7 @@ def test_clamping_is_reported():
     assert np.abs(sample.q).max() <= LIMIT
 
 
-def test_steering_linear_placeholder():
+def test_linear_steering_maps_cmd_vel_to_omega_and_gamma():
     steering = LinearSteering(speed_per_omega=0.02, yaw_rate_per_gamma=1.0, max_omega=4.0,
                               max_gamma=0.5)
     omega, gamma, saturated = steering.command(0.04, 0.2)

@@ -1,8 +1,9 @@
 """A bank of joint servos as the module emulator runs them (NumPy, ROS-free).
 
-Each servo drives a rigid load with the description's PD law (snake.yaml ``servo``)::
+Each servo drives a rigid load with the description's servo law, the simulator's
+too (:mod:`snake_description.servo_law`: PD, clamped to the torque-speed envelope)::
 
-    tau = clip(kp*(q_ref - q) + kd*(dq_ref - dq), -torque_limit, torque_limit)
+    tau = clip(kp*(q_ref - q) + kd*(dq_ref - dq), lower(dq), upper(dq))
     J * ddq = tau - b * dq,         |dq| <= velocity_limit,  |q| <= position_limit
 
 J is the load's inertia about the joint and b a viscous stand-in for ground
@@ -18,7 +19,8 @@ the gap) was the braking one and the mean of tau*dq came out negative (-0.8 W
 per joint at 100 Hz with 10 % jitter, where the load takes b<dq^2> = +0.44 W).
 Integrated
 by backward Euler on the linear PD-and-damping part (torque at the new state;
-when that torque saturates, the limit torque against implicit damping) at a
+when that torque leaves the envelope, the envelope's bound, a line in the new
+speed, against implicit damping) at a
 fixed sub-step: this runs for every module at the control rate in real time,
 and the torque and speed saturations make the right-hand side non-smooth,
 where scipy's adaptive solvers would crawl. Backward Euler is stable at any
@@ -41,6 +43,7 @@ import enum
 import numpy as np
 
 from snake_description.interval_means import IntervalMeans
+from snake_description.servo_law import ServoLaw
 
 INTERPOLATION_HORIZON_S = 0.05   # s, the firmware moves a reference on this long at most
 MAX_SUBSTEPS = 40                # per advance() call; longer gaps take longer sub-steps
@@ -64,6 +67,11 @@ class ServoParams:
     damping: float         # N*m*s/rad, viscous load
     max_substep_s: float = 5e-4
     interpolation_horizon_s: float = INTERPOLATION_HORIZON_S
+
+    @property
+    def law(self) -> ServoLaw:
+        """The servo law of these gains and limits (the simulator's)."""
+        return ServoLaw(self.kp, self.kd, self.torque_limit, self.velocity_limit)
 
     @classmethod
     def from_description(cls, description, damping: float = 0.05,
@@ -139,6 +147,7 @@ class ServoBank(JointBody):
     def __init__(self, n: int, params: ServoParams):
         super().__init__(n, params.interpolation_horizon_s)
         self.params = params
+        self.law = params.law
         self.summary = (f'servo: each module a PD servo on a fixed load '
                         f'(J {params.inertia:.3g} kg*m^2, b {params.damping:g} N*m*s/rad)')
 
@@ -158,11 +167,17 @@ class ServoBank(JointBody):
             dq = (self.dq + h / p.inertia * (p.kp * (q_ref - self.q) + p.kd * dq_ref)) \
                 / pd_denominator
             tau = p.kp * (q_ref - self.q - h * dq) + p.kd * (dq_ref - dq)
-            saturated = np.abs(tau) > p.torque_limit
-            tau = np.where(active, np.clip(tau, -p.torque_limit, p.torque_limit), 0.0)
-            # Saturated or limp: a known torque against implicit damping.
-            dq = np.where(active & ~saturated, dq,
-                          (self.dq + h * tau / p.inertia) / damping_denominator)
+            # The envelope's segments at the old speed, as lines in the new one: where the PD
+            # torque leaves it, the bound (a + b dq') against implicit damping; limp: none.
+            u0, u1, l0, l1 = self.law.bound_lines(self.dq)
+            above, below = tau > u0 + u1 * dq, tau < l0 + l1 * dq
+            bound_a = np.where(active, np.where(above, u0, l0), 0.0)
+            bound_b = np.where(active, np.where(above, u1, l1), 0.0)
+            bounded = (self.dq + h * bound_a / p.inertia) \
+                / (damping_denominator - h * bound_b / p.inertia)
+            pd_holds = active & ~above & ~below
+            dq = np.where(pd_holds, dq, bounded)
+            tau = np.where(pd_holds, tau, bound_a + bound_b * dq)
             dq = np.clip(np.where(brake, 0.0, dq), -p.velocity_limit, p.velocity_limit)
             q = self.q + h * dq
             at_stop = np.abs(q) > p.position_limit

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from snake_description.description import load_description
+from snake_description.servo_law import ServoLaw
 from snake_hw_bridge.core.servo_model import MAX_SUBSTEPS, Drive, ServoBank, ServoParams
 
 PARAMS = ServoParams.from_description(load_description(), damping=0.05)
@@ -151,3 +152,21 @@ def test_power_fed_back_at_sync_is_what_the_load_takes_when_syncs_come_late(rate
             power.append(servos.tau[0] * servos.dq[0])
             speed_squared.append(servos.dq[0] ** 2)
     assert np.mean(power) == pytest.approx(PARAMS.damping * np.mean(speed_squared), rel=0.05)
+
+
+def test_at_speed_the_servo_drives_with_the_envelope_of_the_simulators_law():
+    """The emulator's servo law is the description's (snake_description.servo_law), the
+    simulator's too: a servo chasing a reference far ahead drives with the envelope's
+    torque, which falls with speed, so it settles where that torque meets the load's
+    damping, tl (1 - v/v0) = b v (5.58 rad/s here), short of the 6 rad/s no-load speed."""
+    description = load_description()
+    assert PARAMS.law == ServoLaw.from_description(description)
+    servos = bank(1)
+    servos.q[:] = -1.5
+    for _ in range(200):                                  # 0.1 s, ~50 time constants
+        servos.set_reference(0, servos.q[0] + 1.0, PARAMS.velocity_limit)
+        servos.advance(PARAMS.max_substep_s)
+    terminal = PARAMS.torque_limit / (PARAMS.damping + PARAMS.torque_limit / PARAMS.velocity_limit)
+    assert servos.dq[0] == pytest.approx(terminal, rel=1e-3)
+    assert servos.tau[0] == pytest.approx(PARAMS.law.torque_bounds(servos.dq[0])[1], rel=1e-3)
+    assert servos.tau[0] == pytest.approx(PARAMS.damping * terminal, rel=1e-3)

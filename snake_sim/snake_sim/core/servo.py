@@ -1,18 +1,14 @@
-"""The joint servo model: a PD law with a torque limit and a torque-speed envelope.
-
-    tau = clip(kp (q_ref - q) + kd (dq_ref - dq), lower(dq), upper(dq))
-
-The description gives a continuous torque limit and a no-load speed. A geared
-DC servo can drive at most ``torque_limit * (1 - |dq|/velocity_limit)`` in the
-direction it is already turning (zero at the no-load speed), and can always
-brake with the full ``torque_limit``. Units: rad, rad/s, N*m.
+"""The simulator's joint: the servo law (snake_description.servo_law: the PD law with a
+torque limit and a torque-speed envelope, the emulator's too), the rotor inertia it
+reflects, and the joint's mechanical stops.
 
 The joint it drives has mechanical stops at +-``stop_angle`` (the description's
 ``joints.position_limit``): past one, a spring-damper (Kelvin-Voigt contact,
 ``-stop_stiffness (q - edge) - stop_damping dq``) pushes the joint back, whatever the
 servo does. Not part of the servo's output torque (it is the housing's), so the input
 power ``tau . dq`` does not include it; its spring's energy and its damper's loss are
-the stop's. With the default ``stop_angle`` of inf there is no stop.
+the stop's. With the default ``stop_angle`` of inf there is no stop. Units: rad,
+rad/s, N*m.
 """
 from __future__ import annotations
 
@@ -21,24 +17,22 @@ import math
 
 import numpy as np
 
+from snake_description.servo_law import ServoLaw
+
 
 @dataclasses.dataclass(frozen=True)
-class ServoModel:
-    kp: float              # N*m/rad
-    kd: float              # N*m*s/rad
-    torque_limit: float    # N*m
-    velocity_limit: float  # rad/s, no-load speed
-    rotor_inertia: float = 0.0  # kg*m^2 reflected at the joint
+class ServoModel(ServoLaw):
+    """kp, kd, torque_limit, velocity_limit: the :class:`ServoLaw`'s; then the joint's."""
+    rotor_inertia: float = 0.0     # kg*m^2 reflected at the joint
     stop_angle: float = math.inf   # rad, |q| where the mechanical stops begin
     stop_stiffness: float = 0.0    # N*m/rad, past a stop
     stop_damping: float = 0.0      # N*m*s/rad, past a stop
 
     @classmethod
     def from_description(cls, description) -> ServoModel:
-        gains, limits, stop = description.servo, description.limits, description.stop
-        return cls(kp=gains.kp, kd=gains.kd, torque_limit=limits.torque,
-                   velocity_limit=limits.velocity, rotor_inertia=gains.rotor_inertia,
-                   stop_angle=limits.position, stop_stiffness=stop.stiffness,
+        law, stop = ServoLaw.from_description(description), description.stop
+        return cls(**dataclasses.asdict(law), rotor_inertia=description.servo.rotor_inertia,
+                   stop_angle=description.limits.position, stop_stiffness=stop.stiffness,
                    stop_damping=stop.damping)
 
     def stop_torque(self, q, dq):

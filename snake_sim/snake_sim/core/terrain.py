@@ -26,8 +26,11 @@ change (a rigid turn) cannot separate C_T from C_N either.
 Odometry without motion capture: :func:`model_odometry` integrates the base motion
 the model predicts (on the estimated ground) to a pose, and :class:`OdometryChain`
 joins the windows into one odometry (the terrain_estimator node publishes it on
-``/odom/model``). Coulomb friction (mu_T, mu_N) and the terrain-adaptive gait of
-issue 13 are not here yet.
+``/odom/model``).
+
+Coulomb friction: :func:`estimate_coulomb_friction` fits mu_T, mu_N the same way with
+the model's regularised Coulomb friction. The torques then scale with mu_N at a fixed
+mu_T/mu_N (the normal load is the weight), and the ratio shapes the base motion.
 """
 from __future__ import annotations
 
@@ -43,14 +46,16 @@ from .friction import FrictionModel
 
 MODEL_STEP_S = 2e-3          # s, the base integration step (RK4; half-step shape grid)
 MIN_SAMPLES = 20             # samples the fit needs after the burn-in
-C_BOUNDS = (1e-3, 1e4)       # 1/s, the search range of C_T and C_N
+C_BOUNDS = (1e-3, 1e4)       # the search range of the coefficients (1/s viscous, mu Coulomb)
 
 
 @dataclasses.dataclass(frozen=True)
 class FrictionEstimate:
-    """c_t, c_n: 1/s; their 1-sigma relative uncertainties (from the fit's covariance);
-    ratio C_T/C_N; r_squared: share of the torque variance explained; rms_residual N*m;
-    samples: torque samples fitted (per joint); success and message as scipy's."""
+    """c_t, c_n: the tangential and normal coefficients of ``kind``: C_T, C_N in 1/s
+    (viscous) or mu_T, mu_N (Coulomb, dimensionless); their 1-sigma relative
+    uncertainties (from the fit's covariance); ratio tangential/normal; r_squared:
+    share of the torque variance explained; rms_residual N*m; samples: torque samples
+    fitted (per joint); success and message as scipy's."""
     c_t: float
     c_n: float
     c_t_relative_std: float
@@ -61,6 +66,7 @@ class FrictionEstimate:
     evaluations: int
     success: bool
     message: str
+    kind: str = 'viscous'
 
     @property
     def ratio(self) -> float:
@@ -217,6 +223,31 @@ def estimate_viscous_friction(model, t, q, dq, tau, *, initial=(1.0, 10.0),
     out of the fit while the predicted base settles. Raises ValueError for a window
     that cannot be fitted (see :func:`check_window`).
     """
+    return _estimate_friction(model, t, q, dq, tau, 'viscous', initial, burn_in_s,
+                              rotor_inertia, step_s)
+
+
+def estimate_coulomb_friction(model, t, q, dq, tau, *, initial=(0.1, 1.0),
+                              burn_in_s: float = 1.0, rotor_inertia: float = 0.0,
+                              step_s: float = MODEL_STEP_S) -> FrictionEstimate:
+    """Coulomb mu_T, mu_N (dimensionless) of the ground under ``model`` from one window, as
+    :func:`estimate_viscous_friction` (the estimate's ``c_t``, ``c_n`` hold them; its
+    ``kind`` says 'coulomb'); initial: (mu_T, mu_N) the search starts from. The model's
+    Coulomb friction (``FrictionModel`` kind 'coulomb', regularised at its v_reg) is
+    what is fitted; ~10x the viscous fit's cost."""
+    return _estimate_friction(model, t, q, dq, tau, 'coulomb', initial, burn_in_s,
+                              rotor_inertia, step_s)
+
+
+def _ground(kind: str, tangential: float, normal: float) -> FrictionModel:
+    if kind == 'coulomb':
+        return FrictionModel(c_t=0.0, c_n=0.0, mu_t=tangential, mu_n=normal, kind='coulomb')
+    return FrictionModel(c_t=tangential, c_n=normal)
+
+
+def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_inertia,
+                       step_s) -> FrictionEstimate:
+    """The least-squares fit of the (tangential, normal) coefficients of ``kind``."""
     t, q, dq, tau = check_window(t, q, dq, tau)
     if q.shape[1] != model.n_joints:
         raise ValueError(f'{q.shape[1]} joints, the model has {model.n_joints}')
@@ -234,8 +265,8 @@ def estimate_viscous_friction(model, t, q, dq, tau, *, initial=(1.0, 10.0),
     def residuals(log_c):
         nonlocal evaluations
         evaluations += 1
-        c_t, c_n = np.exp(log_c)
-        torques = predicted_joint_torques(model, FrictionModel(c_t=float(c_t), c_n=float(c_n)),
+        tangential, normal = np.exp(log_c)
+        torques = predicted_joint_torques(model, _ground(kind, float(tangential), float(normal)),
                                           motion, rotor_inertia)
         # the model's torque averaged over each sample's interval, as the efforts are
         integral = integrate.cumulative_trapezoid(torques, step_times, axis=0, initial=0.0)
@@ -262,7 +293,8 @@ def estimate_viscous_friction(model, t, q, dq, tau, *, initial=(1.0, 10.0),
                             r_squared=r_squared,
                             rms_residual=float(math.sqrt(np.mean(result.fun ** 2))),
                             samples=int(fitted.sum()), evaluations=evaluations,
-                            success=bool(result.success), message=str(result.message))
+                            success=bool(result.success), message=str(result.message),
+                            kind=kind)
 
 
 POOR_FIT_R_SQUARED = 0.9     # below: the model does not explain the torques (wrong model?)

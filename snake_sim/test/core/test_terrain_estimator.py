@@ -20,6 +20,7 @@ from snake_sim.core.terrain import (
     FrictionEstimate,
     JointStateWindow,
     OdometryChain,
+    estimate_coulomb_friction,
     estimate_status,
     estimate_viscous_friction,
     model_odometry,
@@ -78,6 +79,25 @@ def test_effort_noise_of_five_percent_of_the_rms_torque(recorded):
     # The reported uncertainty covers the error it made (3 sigma).
     assert abs(found.c_n / truth.c_n - 1.0) < 3.0 * found.c_n_relative_std + 1e-3, found
     assert 0.99 < found.r_squared < 1.0
+
+
+@pytest.mark.slow
+def test_coulomb_friction_is_found_on_coulomb_ground():
+    """Issue 13: with friction:=coulomb data (the simulator's regularised Coulomb friction on
+    paper_efficient: mu_T 0.1, mu_N 1), mu_T and mu_N within 15 % (measured 0.1 % and
+    0.4 %); the search starts from (0.3, 0.5), not from the answer."""
+    ground = DESCRIPTION.surface('paper_efficient')
+    run = simulate(MODEL, FrictionModel.from_surface(ground, kind='coulomb'), GAIT,
+                   duration=WINDOW_S, dt=1e-3, mode='servo',
+                   servo=ServoModel.from_description(DESCRIPTION), record=True)
+    t, q, dq, tau = joint_states_of(run.trajectory, SAMPLE_EVERY)
+    found = estimate_coulomb_friction(MODEL, t, q, dq, tau, initial=(0.3, 0.5))
+    print(f'Coulomb: mu_T {found.c_t:.4f} mu_N {found.c_n:.4f} (true {ground.mu_t}, '
+          f'{ground.mu_n}), R^2 {found.r_squared:.6f}, {found.evaluations} model runs')
+    assert found.kind == 'coulomb' and found.success and found.r_squared > 0.99
+    assert found.c_t == pytest.approx(ground.mu_t, rel=0.15)
+    assert found.c_n == pytest.approx(ground.mu_n, rel=0.15)
+    assert found.ratio == pytest.approx(ground.mu_t / ground.mu_n, rel=0.15)
 
 
 @pytest.mark.slow
