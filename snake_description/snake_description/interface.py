@@ -46,6 +46,8 @@ MODEL_ODOM_TOPIC = '/odom/model'
 # by commas) under its node name, after each fit; gait_node's efficient mode follows it.
 TERRAIN_NODE = 'terrain_estimator'
 TERRAIN_FRICTION_LAYOUT = ('c_t', 'c_n', 'c_t_relative_std', 'c_n_relative_std', 'r_squared')
+# The same topic when the estimator runs with friction:=coulomb (dimensionless mu's).
+TERRAIN_COULOMB_LAYOUT = ('mu_t', 'mu_n', 'mu_t_relative_std', 'mu_n_relative_std', 'r_squared')
 TERRAIN_FRICTION_TOPIC = f'/{TERRAIN_NODE}/friction'
 MARKERS_TOPIC = '/snake_markers'
 CMD_VEL_TOPIC = '/cmd_vel'

@@ -53,3 +53,10 @@ def ground_estimate_values(msg) -> tuple[float, ...] | None:
     if label != ','.join(columns) or len(msg.data) != len(columns):
         return None
     return tuple(float(value) for value in msg.data)
+
+
+def is_coulomb_estimate(msg) -> bool:
+    """The terrain estimator's Coulomb estimate (``interface.TERRAIN_COULOMB_LAYOUT``): the
+    gait map is for viscous grounds, so efficient mode leaves it alone."""
+    return bool(msg.layout.dim) and msg.layout.dim[0].label == ','.join(
+        interface.TERRAIN_COULOMB_LAYOUT)

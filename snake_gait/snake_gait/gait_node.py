@@ -188,6 +188,8 @@ class GaitNode(Node):
 
     def _on_ground_estimate(self, msg: Float64MultiArray) -> None:
         values = conversions.ground_estimate_values(msg)
+        if values is None and conversions.is_coulomb_estimate(msg):
+            return
         if values is None:
             self.get_logger().warning('terrain estimate without the layout '
                                       f'{",".join(interface.TERRAIN_FRICTION_LAYOUT)}: ignored',

@@ -1,9 +1,14 @@
-"""``ros2 run snake_sim terrain_estimator``: the ground's viscous friction, felt by the joints.
+"""``ros2 run snake_sim terrain_estimator``: the ground's friction, felt by the joints.
 
 Subscribes ``/joint_states`` (position rad, velocity rad/s, effort N*m; sim or robot
-alike) and, every ``period_s`` seconds of message stamps, fits C_T and C_N (1/s) to
-the last ``window_s`` seconds (:func:`snake_sim.core.terrain.estimate_viscous_friction`,
-on a worker thread: the subscription keeps taking messages meanwhile). Publishes:
+alike) and, every ``period_s`` seconds of message stamps, fits the ground to the last
+``window_s`` seconds, on a worker thread (the subscription keeps taking messages
+meanwhile): with ``friction:=viscous`` (default) C_T and C_N (1/s,
+:func:`snake_sim.core.terrain.estimate_viscous_friction`), with ``friction:=coulomb``
+mu_T and mu_N (:func:`~snake_sim.core.terrain.estimate_coulomb_friction`; a fit runs
+at 0.4-0.85x the data rate on one core, ``benchmarks/bench_terrain.py --friction
+coulomb``, so estimates come as fast as they are computed, later than every period).
+Publishes:
 
   ``/odom/model`` nav_msgs/Odometry (``odom`` -> ``base_link``, REP-105), after each
       estimate: the base motion the model predicts from the window's joints on the
@@ -14,13 +19,17 @@ on a worker thread: the subscription keeps taking messages meanwhile). Publishes
       a poor fit;
   ``~/friction`` std_msgs/Float64MultiArray, after each estimate:
       [c_t 1/s, c_n 1/s, c_t_relative_std, c_n_relative_std, r_squared]
-      (layout.dim[0].label 'c_t,c_n,c_t_relative_std,c_n_relative_std,r_squared');
+      (layout.dim[0].label 'c_t,c_n,c_t_relative_std,c_n_relative_std,r_squared',
+      ``interface.TERRAIN_FRICTION_LAYOUT``; with friction:=coulomb mu_t, mu_n, ...:
+      ``interface.TERRAIN_COULOMB_LAYOUT``); gait_node's efficient mode follows the
+      viscous one;
   ``/diagnostics`` one status 'snake_sim: terrain_estimator' at ``publish_rate_hz``
       (wall): OK with the estimate; WARN 'poor fit' (R^2 below 0.9 or no convergence),
       'stale' (no joint state for ``stale_after_s`` wall seconds; the last estimate is
-      kept), or 'no estimate' with the reason. Keys: state, reason, c_t, c_n, ratio,
-      c_t_relative_std, c_n_relative_std, r_squared, rms_residual_nm, samples,
-      estimates, window_span_s, refused_samples, window_restarts.
+      kept), or 'no estimate' with the reason. Keys: state, reason, friction, c_t, c_n
+      (mu_t, mu_n), ratio, c_t_relative_std, c_n_relative_std (mu_...), r_squared,
+      rms_residual_nm, samples, estimates, window_span_s, refused_samples,
+      window_restarts.
 
 Joint states with non-finite values are left out of the window (counted); a stamp
 that goes back restarts it.
@@ -45,19 +54,20 @@ from snake_description.description import load_description
 from snake_description.node_runner import run_node
 from snake_description.parameter_checks import positive_parameter
 
-from .core.friction import FrictionModel
 from .core.model import SnakeModel
 from .core.terrain import (
     FrictionEstimate,
     JointStateWindow,
     OdometryChain,
+    estimate_coulomb_friction,
     estimate_status,
     estimate_viscous_friction,
+    estimated_ground,
     model_odometry,
 )
 
 DIAGNOSTIC_NAME = 'snake_sim: terrain_estimator'
-ARRAY_LAYOUT = ','.join(interface.TERRAIN_FRICTION_LAYOUT)
+ARRAY_LAYOUT = ','.join(interface.TERRAIN_FRICTION_LAYOUT)   # friction:=viscous
 FEEDBACK_DEPTH = 200
 
 _PARAMETERS = {
@@ -67,8 +77,12 @@ _PARAMETERS = {
     'publish_rate_hz': (1.0, 'Hz (wall), /diagnostics rate'),
     'stale_after_s': (2.0, 's (wall) without a joint state before the estimate is stale'),
     'model_odom_rate_hz': (20.0, 'Hz of stamps, /odom/model samples (after each estimate)'),
-    'surface': ('', "surface whose C_T, C_N start the search, '' = the description's default"),
+    'surface': ('', "surface whose C_T, C_N (mu_T, mu_N) start the search, '' = the default"),
+    'friction': ('viscous', 'the ground model fitted: viscous (C_T, C_N) or coulomb (mu_T, mu_N)'),
 }
+FRICTION_KINDS = ('viscous', 'coulomb')
+ESTIMATORS = {'viscous': estimate_viscous_friction, 'coulomb': estimate_coulomb_friction}
+LAYOUTS = {'viscous': interface.TERRAIN_FRICTION_LAYOUT, 'coulomb': interface.TERRAIN_COULOMB_LAYOUT}
 
 
 class TerrainEstimatorNode(Node):
@@ -82,9 +96,13 @@ class TerrainEstimatorNode(Node):
         for name, (default, _) in _PARAMETERS.items():
             if isinstance(default, float):
                 values[name] = positive_parameter(name, values[name])
+        self._kind = values['friction']
+        if self._kind not in FRICTION_KINDS:
+            raise ValueError(f'friction must be one of {FRICTION_KINDS}, got {self._kind!r}')
         robot = load_description()
         start = robot.surface(values['surface'] or None)    # DescriptionError: exit 2
-        self._initial = (start.c_t, start.c_n)
+        self._initial = (start.c_t, start.c_n) if self._kind == 'viscous' else (start.mu_t,
+                                                                                start.mu_n)
         self._model = SnakeModel.from_description(robot)
         self._joint_names = list(robot.joint_names)
         self._burn_in_s = values['burn_in_s']
@@ -116,8 +134,8 @@ class TerrainEstimatorNode(Node):
         self.create_timer(1.0 / values['publish_rate_hz'], self._publish_diagnostics)
         self.get_logger().info(
             f'terrain_estimator: window {self.window.window_s:g} s every '
-            f'{self.window.period_s:g} s, search from C_T {start.c_t:g} C_N {start.c_n:g} 1/s '
-            f'({start.name})')
+            f'{self.window.period_s:g} s, {self._kind} friction, search from '
+            f'{self._initial[0]:g}, {self._initial[1]:g} ({start.name})')
 
     def _on_joint_state(self, msg: JointState) -> None:
         sample = conversions.joint_state_arrays(msg, self._joint_names)
@@ -137,12 +155,12 @@ class TerrainEstimatorNode(Node):
 
     def _estimate_and_locate(self, t, q, dq, tau, initial):
         """(estimate, odometry samples): the worker's job, no ROS call."""
-        estimate = estimate_viscous_friction(self._model, t, q, dq, tau, initial=initial,
-                                             burn_in_s=self._burn_in_s)
+        estimate = ESTIMATORS[self._kind](self._model, t, q, dq, tau, initial=initial,
+                                          burn_in_s=self._burn_in_s)
         if estimate_status(estimate, None)[0] != 'ok':
             return estimate, ()          # a poor fit's ground would send the odometry astray
-        ground = FrictionModel(c_t=estimate.c_t, c_n=estimate.c_n)
-        return estimate, self._odometry.extend(model_odometry(self._model, ground, t, q, dq))
+        return estimate, self._odometry.extend(model_odometry(
+            self._model, estimated_ground(estimate), t, q, dq))
 
     def _collect(self) -> None:
         """Take a finished estimate (the worker makes no ROS call)."""
@@ -163,8 +181,9 @@ class TerrainEstimatorNode(Node):
         self._estimates += 1
         self._initial = (estimate.c_t, estimate.c_n)     # the ground changes slowly
         self._array_pub.publish(Float64MultiArray(
-            layout=_layout(), data=[estimate.c_t, estimate.c_n, estimate.c_t_relative_std,
-                                    estimate.c_n_relative_std, estimate.r_squared]))
+            layout=_layout(LAYOUTS[self._kind]),
+            data=[estimate.c_t, estimate.c_n, estimate.c_t_relative_std,
+                  estimate.c_n_relative_std, estimate.r_squared]))
 
     def _publish_diagnostics(self) -> None:
         state, reason = estimate_status(self.estimate, self._error)
@@ -174,11 +193,12 @@ class TerrainEstimatorNode(Node):
                                       f'the last estimate is kept')
         level = DiagnosticStatus.OK if state == 'ok' else DiagnosticStatus.WARN
         e = self.estimate
-        values = {'state': state, 'reason': reason,
-                  'c_t': e.c_t if e else math.nan, 'c_n': e.c_n if e else math.nan,
+        tangential, normal, tangential_std, normal_std, _ = LAYOUTS[self._kind]
+        values = {'state': state, 'reason': reason, 'friction': self._kind,
+                  tangential: e.c_t if e else math.nan, normal: e.c_n if e else math.nan,
                   'ratio': e.ratio if e else math.nan,
-                  'c_t_relative_std': e.c_t_relative_std if e else math.nan,
-                  'c_n_relative_std': e.c_n_relative_std if e else math.nan,
+                  tangential_std: e.c_t_relative_std if e else math.nan,
+                  normal_std: e.c_n_relative_std if e else math.nan,
                   'r_squared': e.r_squared if e else math.nan,
                   'rms_residual_nm': e.rms_residual if e else math.nan,
                   'samples': e.samples if e else 0, 'estimates': self._estimates,
@@ -193,9 +213,10 @@ class TerrainEstimatorNode(Node):
         return super().destroy_node()
 
 
-def _layout():
+def _layout(columns):
     layout = Float64MultiArray().layout
-    layout.dim = [MultiArrayDimension(label=ARRAY_LAYOUT, size=5, stride=5)]
+    layout.dim = [MultiArrayDimension(label=','.join(columns), size=len(columns),
+                                      stride=len(columns))]
     return layout
 
 

@@ -28,10 +28,10 @@ NAME = 'snake_sim: terrain_estimator'
 PARAMS = {'window_s': 5.0, 'period_s': 2.0, 'stale_after_s': 1.0, 'publish_rate_hz': 5.0}
 
 
-def recorded(surface: str, duration_s: float = 12.0):
+def recorded(surface: str, duration_s: float = 12.0, kind: str = 'viscous'):
     ground = DESCRIPTION.surface(surface)
     run = simulate(SnakeModel.from_description(DESCRIPTION),
-                   FrictionModel(c_t=ground.c_t, c_n=ground.c_n),
+                   FrictionModel.from_surface(ground, kind=kind),
                    SerpenoidParams(alpha=0.5, beta=0.8, gamma=0.0, omega=3.0),
                    duration=duration_s, dt=1e-3, mode='servo',
                    servo=ServoModel.from_description(DESCRIPTION), record=True)
@@ -40,6 +40,32 @@ def recorded(surface: str, duration_s: float = 12.0):
 
 def latest(statuses):
     return {kv.key: kv.value for kv in statuses[-1].status[0].values} if statuses else {}
+
+
+BASE_NS = 1_700_000_000 * 10**9     # the recordings' stamps start here
+
+
+def feed(ros_node, publisher, recording, bad_sample=None):
+    """Publish a recording (t, q, dq, tau) stamped as recorded, at 200 Hz of stamps (twice
+    real time); sample ``bad_sample`` with NaN efforts. (timer, [samples sent])."""
+    t, q, dq, tau = recording
+    names = list(DESCRIPTION.joint_names)
+    sent = [0]
+
+    def publish():
+        for _ in range(2):
+            k = sent[0]
+            if k >= len(t):
+                return
+            msg = JointState(name=names, position=list(q[k]), velocity=list(dq[k]),
+                             effort=list(tau[k]))
+            if k == bad_sample:             # left out, counted
+                msg.effort = [math.nan] * len(names)
+            ns = BASE_NS + int(round(t[k] * 1e9))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+            publisher.publish(msg)
+            sent[0] += 1
+    return ros_node.create_timer(0.01, publish), sent
 
 
 @pytest.mark.slow
@@ -55,25 +81,7 @@ def test_the_node_estimates_the_ground_of_the_joint_states_it_hears(ros_node, la
     ros_node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, lambda m: statuses.append(m)
                                  if m.status and m.status[0].name == NAME else None, 50)
     assert ros_node.wait_for_match(publisher, 20)
-    names = list(DESCRIPTION.joint_names)
-    base_ns = 1_700_000_000 * 10**9
-    sent = [0]
-
-    def publish():
-        for _ in range(2):      # 200 Hz of stamps: twice real time, estimates still keep up
-            k = sent[0]
-            if k >= len(t):
-                return
-            msg = JointState(name=names, position=list(q[k]), velocity=list(dq[k]),
-                             effort=list(tau[k]))
-            if k == 100:                    # one bad sample: left out, counted
-                msg.effort = [math.nan] * len(names)
-            ns = base_ns + int(round(t[k] * 1e9))
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
-            publisher.publish(msg)
-            sent[0] += 1
-
-    timer = ros_node.create_timer(0.01, publish)
+    timer, sent = feed(ros_node, publisher, (t, q, dq, tau), bad_sample=100)
     assert ros_node.spin_until(lambda: len(arrays) >= 2, 120), (len(arrays), sent, node.output())
     ros_node.destroy_timer(timer)
     c_t, c_n, c_t_std, c_n_std, r_squared = arrays[-1].data
@@ -88,7 +96,7 @@ def test_the_node_estimates_the_ground_of_the_joint_states_it_hears(ros_node, la
     assert np.allclose(np.diff(stamps), 0.05, atol=1e-6), np.diff(stamps)
     # from the burn-in (1 s) after the first window's first sample (the first few sent
     # may go before the subscription matched)
-    assert 1.0 <= stamps[0] - base_ns * 1e-9 - t[0] < 2.0, stamps[0] - base_ns * 1e-9
+    assert 1.0 <= stamps[0] - BASE_NS * 1e-9 - t[0] < 2.0, stamps[0] - BASE_NS * 1e-9
     travelled = np.hypot(poses[-1].pose.pose.position.x - poses[0].pose.pose.position.x,
                          poses[-1].pose.pose.position.y - poses[0].pose.pose.position.y)
     assert travelled > 0.01
@@ -102,6 +110,28 @@ def test_the_node_estimates_the_ground_of_the_joint_states_it_hears(ros_node, la
     assert ros_node.spin_until(lambda: latest(statuses).get('state') == 'stale', 30)
     assert float(latest(statuses)['c_n']) == pytest.approx(20.0, rel=0.02)
     assert node.stop() == 0
+
+
+@pytest.mark.slow
+def test_with_friction_coulomb_the_node_finds_mu(ros_node, launch_node):
+    """friction:=coulomb on a recording of Coulomb ground (paper_efficient: mu_T 0.1,
+    mu_N 1): mu_T, mu_N within 15 % in the Coulomb layout, which gait_node leaves alone."""
+    recording = recorded('paper_efficient', kind='coulomb')
+    node = launch_node('snake_sim', 'terrain_estimator', params={**PARAMS, 'friction': 'coulomb'})
+    node.wait_for_output('coulomb friction, search from 0.1, 1', timeout=60)
+    publisher = ros_node.create_publisher(JointState, JOINT_STATES_TOPIC, QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    arrays = ros_node.collect(Float64MultiArray, '/terrain_estimator/friction')
+    assert ros_node.wait_for_match(publisher, 20)
+    timer, sent = feed(ros_node, publisher, recording)
+    # A Coulomb fit runs slower than the data arrive (bench_terrain --friction coulomb).
+    assert ros_node.spin_until(lambda: len(arrays) >= 1, 280), (sent, node.output())
+    ros_node.destroy_timer(timer)
+    mu_t, mu_n, _, _, r_squared = arrays[0].data
+    assert arrays[0].layout.dim[0].label == ','.join(interface.TERRAIN_COULOMB_LAYOUT)
+    print(f'Coulomb node: mu_T {mu_t:.4f}, mu_N {mu_n:.4f} (true 0.1, 1), R^2 {r_squared:.5f}')
+    assert mu_t == pytest.approx(0.1, rel=0.15) and mu_n == pytest.approx(1.0, rel=0.15)
+    assert r_squared > 0.99
 
 
 @pytest.mark.slow
@@ -148,6 +178,7 @@ def test_the_estimate_follows_the_ground_the_simulator_is_put_on(ros_node, launc
     ('window_s', -1.0, 'window_s must be a number > 0'),
     ('burn_in_s', 9.0, 'must be shorter than window_s'),
     ('surface', 'ice', 'ice'),
+    ('friction', 'sand', "friction must be one of ('viscous', 'coulomb')"),
 ])
 def test_a_bad_parameter_gives_one_line_and_exit_2(launch_node, param, value, message):
     node = launch_node('snake_sim', 'terrain_estimator', params={param: value})

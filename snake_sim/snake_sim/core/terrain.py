@@ -239,6 +239,11 @@ def estimate_coulomb_friction(model, t, q, dq, tau, *, initial=(0.1, 1.0),
                               rotor_inertia, step_s)
 
 
+def estimated_ground(estimate: FrictionEstimate) -> FrictionModel:
+    """The model's friction for an estimate (of either kind)."""
+    return _ground(estimate.kind, estimate.c_t, estimate.c_n)
+
+
 def _ground(kind: str, tangential: float, normal: float) -> FrictionModel:
     if kind == 'coulomb':
         return FrictionModel(c_t=0.0, c_n=0.0, mu_t=tangential, mu_n=normal, kind='coulomb')
@@ -367,4 +372,6 @@ def estimate_status(estimate: FrictionEstimate | None, error: str | None) -> tup
     if not estimate.success or estimate.r_squared < POOR_FIT_R_SQUARED:
         return 'poor fit', (f'R^2 {estimate.r_squared:.3f} (below {POOR_FIT_R_SQUARED}) or the '
                             f'fit did not converge: {estimate.message}')
+    if estimate.kind == 'coulomb':
+        return 'ok', f'mu_T {estimate.c_t:.4g}, mu_N {estimate.c_n:.4g}, R^2 {estimate.r_squared:.4f}'
     return 'ok', f'C_T {estimate.c_t:.4g} 1/s, C_N {estimate.c_n:.4g} 1/s, R^2 {estimate.r_squared:.4f}'

@@ -82,6 +82,27 @@ def test_effort_noise_of_five_percent_of_the_rms_torque(recorded):
 
 
 @pytest.mark.slow
+def test_efforts_twenty_ms_behind_their_positions(recorded):
+    """Issue 13's latency case: each joint state carries the efforts of 20 ms (two
+    samples) before its positions (a torque sensor's latency; a delay of whole messages
+    moves their stamps with them and changes nothing, the windows go by stamps). The
+    degradation (pytest -s prints it): C_T +11.7 %, C_N +2.3 % on paper_efficient; C_T
+    +55.7 % on low_ratio (its C_T is small beside the inertial torques a 20 ms shift
+    misplaces); C_N +15.5 % on paper_fig3; and R^2 stays above 0.99, so the fit cannot
+    tell: a robot's torque latency must be measured and taken out of the stamps."""
+    surface, (t, q, dq, tau) = recorded
+    truth = DESCRIPTION.surface(surface)
+    lag = 2
+    found = estimate_viscous_friction(MODEL, t[lag:], q[lag:], dq[lag:], tau[:-lag])
+    print(f'{surface}, efforts 20 ms late: C_T {100 * (found.c_t / truth.c_t - 1):+.1f} %, '
+          f'C_N {100 * (found.c_n / truth.c_n - 1):+.1f} %, ratio '
+          f'{100 * (found.ratio / truth.ratio - 1):+.1f} %, R^2 {found.r_squared:.4f}')
+    assert found.c_t == pytest.approx(truth.c_t, rel=0.7), found
+    assert found.c_n == pytest.approx(truth.c_n, rel=0.2), found
+    assert found.r_squared > 0.99
+
+
+@pytest.mark.slow
 def test_coulomb_friction_is_found_on_coulomb_ground():
     """Issue 13: with friction:=coulomb data (the simulator's regularised Coulomb friction on
     paper_efficient: mu_T 0.1, mu_N 1), mu_T and mu_N within 15 % (measured 0.1 % and
