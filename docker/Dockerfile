@@ -67,6 +67,7 @@ RUN python3 -m pip install --no-cache-dir --break-system-packages \
 
 WORKDIR /ws
 COPY --chmod=755 docker/entrypoint.sh /entrypoint.sh
+COPY --chmod=755 docker/build_workspace.sh /usr/local/bin/build_workspace
 ENTRYPOINT ["/entrypoint.sh"]
 
 FROM base AS robot
@@ -77,18 +78,10 @@ COPY snake_hw_bridge src/snake_hw_bridge
 COPY snake_bringup src/snake_bringup
 # The hardware stack imports without the simulator (snake_hw_bridge never imports
 # snake_sim; its dynamics body is a plug-in snake_sim registers).
-RUN . /opt/ros/jazzy/setup.bash \
-    && colcon build --event-handlers console_direct- \
-    && rm -rf build log \
-    && . install/setup.bash \
-    && python3 -c 'import importlib.util as u, cantools, can, rosbags, rclpy, trajectory_msgs.msg, snake_bringup.stacks, snake_hw_bridge.bridge_node, snake_gait.gait_node, snake_energy.record; assert u.find_spec("snake_sim") is None'
+RUN build_workspace 'import importlib.util as u, cantools, can, rosbags, rclpy, trajectory_msgs.msg, snake_bringup.stacks, snake_hw_bridge.bridge_node, snake_gait.gait_node, snake_energy.record; assert u.find_spec("snake_sim") is None'
 CMD ["ros2", "launch", "snake_bringup", "hardware.launch.py"]
 
 FROM robot AS workstation
 COPY snake_sim src/snake_sim
-RUN . /opt/ros/jazzy/setup.bash \
-    && colcon build --event-handlers console_direct- \
-    && rm -rf build log \
-    && . install/setup.bash \
-    && python3 -c 'import scipy, matplotlib, snake_sim.sim_node, snake_sim.emulator_body'
+RUN build_workspace 'import scipy, matplotlib, snake_sim.sim_node, snake_sim.emulator_body'
 CMD ["ros2", "launch", "snake_bringup", "sim.launch.py"]

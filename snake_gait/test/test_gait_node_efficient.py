@@ -17,15 +17,20 @@ def expected(speed, surface='paper_efficient'):
                                  max_omega=desc.gait.max_omega).gait
 
 
+def gait_status(diagnostics) -> dict:
+    """The gait node's newest /diagnostics values ({} before the first)."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            if status.name == 'snake_gait: gait_node':
+                return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
 def test_target_speed_then_cmd_vel_choose_the_gait(launch_node, ros_node):
     diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
 
     def latest():
-        for array in reversed(diagnostics):
-            for status in array.status:
-                if status.name == 'snake_gait: gait_node':
-                    return {kv.key: kv.value for kv in status.values}
-        return {}
+        return gait_status(diagnostics)
 
     def shows(gait, tolerance=2e-3):
         values = latest()
@@ -61,11 +66,7 @@ def test_a_ground_estimate_retargets_the_efficient_gait(launch_node, ros_node):
     diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
 
     def latest():
-        for array in reversed(diagnostics):
-            for status in array.status:
-                if status.name == 'snake_gait: gait_node':
-                    return {kv.key: kv.value for kv in status.values}
-        return {}
+        return gait_status(diagnostics)
 
     def shows(gait, source):
         values = latest()

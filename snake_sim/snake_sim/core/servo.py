@@ -56,25 +56,3 @@ class ServoModel(ServoLaw):
     def stop_free(self, q, dq, dt) -> bool:
         """True when no joint's start speed carries it past a stop within half a step."""
         return bool(np.abs(q + 0.5 * dt * dq).max(initial=0.0) < self.stop_angle)
-
-    def torque_bounds(self, dq):
-        """(lower, upper) N*m available at joint speed dq (rad/s)."""
-        ratio = dq / self.velocity_limit
-        upper = self.torque_limit * np.clip(1.0 - ratio, 0.0, 1.0)
-        lower = -self.torque_limit * np.clip(1.0 + ratio, 0.0, 1.0)
-        return lower, upper
-
-    def bound_lines(self, dq):
-        """The envelope's bounds as lines in the joint speed around dq:
-        ``upper = u0 + u1 * dq``, ``lower = l0 + l1 * dq`` (N*m, N*m*s/rad), for implicit steps."""
-        ratio = dq / self.velocity_limit
-        slope = self.torque_limit / self.velocity_limit
-        below, above = ratio < 1.0, ratio > -1.0
-        u0 = self.torque_limit * below
-        l0 = -self.torque_limit * above
-        return u0, -slope * (below & (ratio > 0.0)), l0, -slope * (above & (ratio < 0.0))
-
-    def torque(self, q, dq, q_ref, dq_ref):
-        """The servo's output torque (N*m) at joint state (q, dq) tracking (q_ref, dq_ref)."""
-        lower, upper = self.torque_bounds(dq)
-        return np.clip(self.kp * (q_ref - q) + self.kd * (dq_ref - dq), lower, upper)
