@@ -10,9 +10,13 @@ figures' rule (mean torque times displacement per interval,
 ``snake_energy.core.figures.interval_work``) and the plain mean of tau*dq over the
 samples, with their ratios to the body. ``--load N`` runs N busy processes beside it
 (a loaded robot computer: late SYNCs, loops catching up). The README's section on
-power through the bridge quotes its runs.
+power through the bridge quotes its runs. ``--estimate`` also fits the ground to the
+last 8 s of those joint states (``snake_sim.core.terrain.estimate_viscous_friction``,
+as terrain_estimator does: the terrain chain through the CAN bridge) and prints C_T,
+C_N and R^2 against paper_efficient's 1, 10 1/s.
 
-Usage: ``python benchmarks/probe_hil_power.py [--seconds S] [--periods N] [--load N]``.
+Usage: ``python benchmarks/probe_hil_power.py [--seconds S] [--periods N] [--load N]
+[--estimate]``.
 """
 from __future__ import annotations
 
@@ -53,6 +57,8 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=25.0, help='s of gait run')
     parser.add_argument('--periods', type=int, default=3, help='whole periods averaged at the end')
     parser.add_argument('--load', type=int, default=0, help='busy processes beside the rig')
+    parser.add_argument('--estimate', action='store_true',
+                        help='fit the ground to the last 8 s of joint states')
     args = parser.parse_args()
     window_s = args.periods * 2.0 * np.pi / OMEGA
     suite = _suite()
@@ -101,6 +107,24 @@ def main() -> None:
           f'body {truth:.4f} W; joint states ({len(t)}, one per SYNC): work rule {rule:.4f} W '
           f'(ratio {rule / truth:.3f}), plain mean of tau*dq {plain:.4f} W '
           f'(ratio {plain / truth:.3f})')
+    if args.estimate:
+        _estimate(suite.DESCRIPTION, states)
+
+
+def _estimate(description, states) -> None:
+    from snake_sim.core.model import SnakeModel
+    from snake_sim.core.terrain import estimate_viscous_friction
+    t = np.array([s.stamp_s for s in states])
+    kept = t > t[-1] - 8.0
+    found = estimate_viscous_friction(
+        SnakeModel.from_description(description), t[kept],
+        *(np.array([getattr(s, name) for s in states])[kept]
+          for name in ('positions', 'velocities', 'efforts')))
+    steps = np.diff(t[kept])
+    print(f'ground from the last 8 s ({kept.sum()} joint states, SYNC interval '
+          f'{1e3 * steps.mean():.1f} ms, jitter {1e3 * steps.std():.2f} ms): C_T {found.c_t:.4g}, '
+          f'C_N {found.c_n:.4g} 1/s (true 1, 10), R^2 {found.r_squared:.4f}, residual '
+          f'{found.rms_residual:.4g} N*m')
 
 
 if __name__ == '__main__':
