@@ -13,7 +13,7 @@ reference (a late SYNC's frozen reference, the jump when the next setpoint lands
 and the state at each SYNC is one phase of that swing. Through the CAN bridge the
 energy monitor measured 0.126 W from sampled tau*dq where the hardware-in-the-loop
 body took 0.32 W; with interval means, one message per SYNC and the displacement
-rule, within 0.3 % of the body (``snake_hw_bridge/test/test_bridge_hil_node.py``,
+rule, within 0.6 % of the body (``snake_hw_bridge/test/test_bridge_hil_node.py``,
 ``benchmarks/probe_hil_power.py``).
 """
 from __future__ import annotations
@@ -43,6 +43,22 @@ class IntervalMeans:
         self._duration_s += h
         self._velocity += h * velocity
         self._effort += h * effort
+
+    def take_at(self, offset_s: float, velocity, effort) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`take` for an interval that ends ``offset_s`` (s) after the end of the last
+        step added (negative: before it), the joints there at ``velocity`` and ``effort``:
+        that stretch is counted in this interval and taken out of the next, whose first
+        step covers it (a SYNC that falls between two physics steps). The work account
+        (``work_j``, ``time_s``) is the steps' own."""
+        self._stretch(offset_s, velocity, effort)
+        means = self.take()
+        self._stretch(-offset_s, velocity, effort)
+        return means
+
+    def _stretch(self, h: float, velocity, effort) -> None:
+        self._duration_s += h
+        self._velocity += h * np.asarray(velocity, dtype=float)
+        self._effort += h * np.asarray(effort, dtype=float)
 
     def take(self) -> tuple[np.ndarray, np.ndarray]:
         """(rad/s, N*m) means since the previous call, which starts a new interval; the

@@ -329,8 +329,8 @@ class BridgeBackToBack:
         sampled = []       # (SYNC counter, J): the servos' work when each SYNC was answered
         on_sync = rig.emulator._on_sync
 
-        def answering(counter, now):
-            on_sync(counter, now)
+        def answering(counter, *times):
+            on_sync(counter, *times)
             sampled.append((counter, rig.emulator.servos.interval_means.work_j))
         rig.emulator._on_sync = answering
 

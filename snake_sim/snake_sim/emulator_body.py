@@ -93,6 +93,11 @@ class DynamicsBody(JointBody):
         self.steps += steps
         self._read_state()
 
+    @property
+    def state_lag_s(self) -> float:
+        """s of emulator time not stepped yet (less than one physics step)."""
+        return self._unstepped_s
+
     def base_motion(self):
         """The simulated snake's ``base_link`` pose and velocity in ``odom`` (REP-105)."""
         state = self.stepper.state

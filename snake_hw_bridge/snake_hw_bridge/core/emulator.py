@@ -50,6 +50,9 @@ FAULTED_STATUS = {proto.FaultCode.OVERTEMPERATURE: ('temperature', 95.0),
 BODY_ENTRY_POINTS = 'snake_hw_bridge.emulator_bodies'
 DEFAULT_PHYSICS_RATE_HZ = 1000.0                 # Hz, a physics body's fixed step rate
 PHYSICS_RATE_RANGE_HZ = (100.0, 5000.0)          # Hz; above, one core cannot keep up
+# A SYNC's FEEDBACK is the body's at the SYNC's bus time stamp, back-dated from the
+# handling time by at most this (s): beyond, the joint speeds no longer tell where it was.
+MAX_SAMPLE_BACKDATE_S = 0.02
 # Answer latency: SYNC received (its bus time stamp) -> FEEDBACK sent, over the last
 # LATENCY_WINDOW SYNCs. Real firmware answers within a fraction of a millisecond; the
 # emulator's Notifier thread on a loaded host has been measured 96-350 ms late, so its
@@ -136,6 +139,9 @@ class EmulatorCore(ClosedOnExit):
     """All modules of a description behind one bus.
 
     clock: monotonic seconds; injected so tests can control the watchdog.
+    wall_clock: the clock of the frames' bus time stamps (s, epoch; default time.time).
+        A SYNC is answered with the body at its bus time when the two clocks run
+        together: the default pair, or a clock given with its wall clock.
     watchdog_timeout_s: the firmware's; only tests on a loaded machine lengthen it.
     status_period_s: s between a module's STATUS frames (the firmware's is
     proto.STATUS_PERIOD_S); only a slow test machine lengthens it, to save CPU.
@@ -147,7 +153,7 @@ class EmulatorCore(ClosedOnExit):
                  clock=time.monotonic, servo: ServoParams | None = None,
                  watchdog_timeout_s: float = proto.FIRMWARE_WATCHDOG_TIMEOUT_S,
                  body: JointBody | None = None,
-                 status_period_s: float = proto.STATUS_PERIOD_S, wall_clock=time.time):
+                 status_period_s: float = proto.STATUS_PERIOD_S, wall_clock=None):
         if not (math.isfinite(status_period_s) and status_period_s > 0):
             raise ValueError(f'status_period_s must be > 0 s, got {status_period_s!r}')
         self.bus = bus
@@ -168,7 +174,10 @@ class EmulatorCore(ClosedOnExit):
         self.servos = body
         self.states = {node: proto.ModuleState.DISABLED for node in self.node_ids}
         self._clock = clock
-        self._wall_clock = wall_clock      # the clock of can.Message.timestamp (s, epoch)
+        self._wall_clock = wall_clock or time.time   # of can.Message.timestamp (s, epoch)
+        # A SYNC's bus time stamp says when it was sent only if this clock runs with the
+        # wall clock: the real pair, or a test's own pair (a hand-driven clock alone: no).
+        self._backdates = wall_clock is not None or clock is time.monotonic
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
         self._lock = threading.RLock()
         self.counts = collections.Counter()
@@ -231,9 +240,12 @@ class EmulatorCore(ClosedOnExit):
                     self._pending[joint - 1] = value
                 self.counts['setpoint_frames'] += 1
             elif isinstance(record, proto.Sync):
-                self._on_sync(record.counter, now)
+                late_s = 0.0
                 if msg.timestamp > 0:   # stamped by the bus on reception
-                    self.latencies_s.append(max(self._wall_clock() - msg.timestamp, 0.0))
+                    late_s = max(self._wall_clock() - msg.timestamp, 0.0)
+                    self.latencies_s.append(late_s)
+                backdate = min(late_s, MAX_SAMPLE_BACKDATE_S) if self._backdates else 0.0
+                self._on_sync(record.counter, now, now - backdate)
             elif isinstance(record, proto.Enable):
                 self._on_enable(record.on, now)
             elif isinstance(record, proto.Estop):
@@ -241,8 +253,19 @@ class EmulatorCore(ClosedOnExit):
             else:
                 self.counts['ignored_frames'] += 1
 
-    def _on_sync(self, counter: int, now: float) -> None:
-        self._advance(now)
+    def _on_sync(self, counter: int, now: float, sync_s: float) -> None:
+        """SYNC ``counter`` handled at ``now``, on the bus at ``sync_s`` (s, this clock).
+
+        The FEEDBACK is the body's at the SYNC's instant, as firmware latches its encoder
+        on the SYNC: the body is advanced to it (not to the handling time), and what lies
+        between the body's state and that instant (a fraction of a physics step, or the
+        stretch a tick advanced it past) is carried along the joint speeds, for the
+        positions and for the end of the interval the means cover."""
+        self._advance(max(sync_s, self._updated_s))
+        offset_s = sync_s - self._updated_s + self.servos.state_lag_s
+        positions = self.servos.q + self.servos.dq * offset_s
+        velocities, torques = self.servos.interval_means.take_at(offset_s, self.servos.dq,
+                                                                 self.servos.tau)
         for k, value in self._pending.items():
             if self.states[self.protocol.servo_node_ids[k]] is proto.ModuleState.ENABLED:
                 self.servos.set_reference(k, *value)
@@ -251,12 +274,11 @@ class EmulatorCore(ClosedOnExit):
         self.counts['syncs'] += 1
         # Position at the SYNC, velocity and torque over the interval since the last
         # (the DBC's FEEDBACK; snake_description.interval_means says why).
-        velocities, torques = self.servos.interval_means.take()
         for node, k in self._servo_index.items():
             if node in self.faults.silent:
                 continue
             frame = self.protocol.feedback_frame(
-                node, float(self.servos.q[k]), float(velocities[k]), float(torques[k]),
+                node, float(positions[k]), float(velocities[k]), float(torques[k]),
                 self.states[node], counter)
             if node in self.faults.corrupt:
                 frame = self._corrupted(node, frame)

@@ -126,6 +126,11 @@ class JointBody(abc.ABC):
     def advance(self, dt: float) -> None:
         """Integrate ``dt`` seconds with the current references and drive modes."""
 
+    @property
+    def state_lag_s(self) -> float:
+        """s the state (q, dq, tau) lags the time the body was last advanced to (0: none)."""
+        return 0.0
+
     def base_motion(self) -> tuple[tuple[float, float, float], tuple[float, float, float]] | None:
         """((x m, y m, yaw rad), (vx m/s, vy m/s, yaw rate rad/s)) of the robot's
         ``base_link`` in ``odom`` (REP-105), for a body that moves the whole robot

@@ -73,21 +73,48 @@ class FrictionEstimate:
         return self.c_t / self.c_n
 
 
+# A stamp interval this many times the window's median is a gap (a refused sample):
+# the integration of the mean velocities starts again after it.
+GAP_FACTOR = 1.5
+
+
+def positions_from_interval_means(t, q, dq) -> np.ndarray:
+    """rad (T, n): the joint positions at the stamps as the integral of the interval-mean
+    velocities (each sample's dq is the mean over the interval since the one before, so
+    dq_k (t_k - t_(k-1)) is that interval's displacement), placed by the measured
+    positions (the mean offset per stretch between gaps).
+
+    Why: positions cross the bus quantized (FEEDBACK POSITION: 1e-4 rad), and twice
+    differentiated at 200 Hz that is ~3 rad/s^2 of noise in the accelerations, which
+    buried the torques the fit matches (R^2 -0.7 on the emulator's FEEDBACK in lock
+    step); the velocities' 1e-3 rad/s steps integrate to far less. On the simulator's
+    float joint states the two agree to rounding."""
+    t, q, dq = (np.asarray(a, dtype=float) for a in (t, q, dq))
+    steps = np.diff(t)
+    gaps = np.flatnonzero(steps > GAP_FACTOR * np.median(steps)) + 1 if len(steps) else []
+    out = np.empty_like(q)
+    for part in np.split(np.arange(len(t)), gaps):
+        travelled = np.vstack([np.zeros(q.shape[1]),
+                               np.cumsum(dq[part[1:]] * steps[part[1:] - 1][:, None], axis=0)])
+        out[part] = travelled + (q[part] - travelled).mean(axis=0)
+    return out
+
+
 class JointMotion:
     """The measured joint motion on the model's half-step grid: psi, dpsi, ddpsi (link
-    headings relative to link 1, and their rates) from a cubic spline through q.
+    headings relative to link 1, and their rates) from a cubic spline through the
+    positions, made from the interval-mean velocities (:func:`positions_from_interval_means`).
 
-    Through the positions alone: /joint_states' velocities are means over the interval
-    before each stamp (:mod:`snake_description.interval_means`), and a Hermite spline
-    that took them for the slopes at the stamps had accelerations wrong by ~3x the true
-    ones at 100 Hz (the fit's R^2 went to -108 on the simulator's own joint states).
-    ``dq`` is accepted and ignored (the window's check still looks at it)."""
+    Not a Hermite spline with the velocities for slopes: /joint_states' velocities are
+    means over the interval before each stamp (:mod:`snake_description.interval_means`),
+    and taken as the slopes at the stamps they gave accelerations wrong by ~3x at 100 Hz
+    (the fit's R^2 went to -108 on the simulator's own joint states)."""
 
     def __init__(self, t, q, dq, step_s: float = MODEL_STEP_S):
         self.step_s = step_s
         self.steps = int(math.floor((t[-1] - t[0]) / step_s + 1e-9))
         self.grid = t[0] + 0.5 * step_s * np.arange(2 * self.steps + 1)
-        spline = interpolate.CubicSpline(t, q, axis=0)
+        spline = interpolate.CubicSpline(t, positions_from_interval_means(t, q, dq), axis=0)
         self.psi, self.dpsi, self.ddpsi = (kinematic.relative_headings(spline(self.grid, k))
                                            for k in range(3))
         self.joint_acceleration = spline(self.grid[::2], 2)
