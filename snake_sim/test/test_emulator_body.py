@@ -306,6 +306,45 @@ def test_a_faulted_module_holds_while_the_others_drive_and_an_estop_holds_them_a
     assert np.abs(body.dq).max() < 0.05
 
 
+def feedback_of_synced_gait(gait, period_s: float, cycles: int, late_s: float,
+                            tick_between: bool = False):
+    """The emulator with the dynamics body on a hand-driven clock (its frames' wall clock
+    too), fed ``gait`` in ``cycles`` SYNC cycles of ``period_s``, each SYNC handled
+    ``late_s`` after its bus time (with a tick halfway if ``tick_between``). Returns
+    (bus times s from the start (C,), and positions rad, velocities rad/s, torques N*m
+    (C, n_joints) from the FEEDBACK frames as the bridge decodes them)."""
+    clock = SimulatedClock()
+    core = EmulatorCore.open(virtual_config(), DESCRIPTION, clock=clock, wall_clock=clock,
+                             body=dynamics_body())
+    sent = []
+    core._send = sent.append
+    p = core.protocol
+    try:
+        core.on_message(p.heartbeat_frame(proto.HostState.ENABLED))
+        core.on_message(p.enable_frame(True))
+        start, bus_times = clock.now, []
+        for k in range(cycles):
+            bus_time = start + (k + 1) * period_s
+            clock.now = bus_time
+            q, dq, _ = serpenoid((k + 1) * period_s, gait, N_JOINTS)
+            for frame in (p.heartbeat_frame(proto.HostState.ENABLED), *p.setpoint_frames(q, dq)):
+                core.on_message(frame)
+            sync = p.sync_frame(k % 256)
+            sync.timestamp = bus_time
+            bus_times.append(bus_time - start)
+            if tick_between:
+                clock.now = bus_time + late_s / 2
+                core.tick()
+            clock.now = bus_time + late_s
+            core.on_message(sync)
+    finally:
+        core.close()
+    feedback = [r for r in map(p.decode, sent) if isinstance(r, proto.Feedback)]
+    return (np.array(bus_times), *(
+        np.array([[getattr(r, name) for r in feedback if r.node_id == node]
+                  for node in SERVO_NODES]).T for name in ('position', 'velocity', 'torque')))
+
+
 def test_feedback_is_the_body_at_the_syncs_instant_between_physics_steps():
     """Issue 13 (the terrain chain through the bridge): each FEEDBACK is the body at its
     SYNC's bus time, not at the last whole physics step nor at the (late) handling, and
@@ -314,36 +353,9 @@ def test_feedback_is_the_body_at_the_syncs_instant_between_physics_steps():
     every 5.3 ms (not whole 1 ms steps), each handled 2.5 ms after its bus time, a tick
     in between. Measured: 0.35 % of the joint speeds RMS (8.6 % when FEEDBACK was the
     body at the handling's last whole step)."""
-    clock = SimulatedClock()
-    core = EmulatorCore.open(virtual_config(), DESCRIPTION, clock=clock, wall_clock=clock,
-                             body=dynamics_body())
-    sent = []
-    core._send = sent.append
-    try:
-        p, period, late = core.protocol, 0.0053, 0.0025
-        core.on_message(p.heartbeat_frame(proto.HostState.ENABLED))
-        core.on_message(p.enable_frame(True))
-        start, bus_times = clock.now, []
-        for k in range(400):
-            bus_time = start + (k + 1) * period
-            clock.now = bus_time
-            q, dq, _ = serpenoid((k + 1) * period, PAPER_EFFICIENT_GAIT, N_JOINTS)
-            for frame in (p.heartbeat_frame(proto.HostState.ENABLED), *p.setpoint_frames(q, dq)):
-                core.on_message(frame)
-            sync = p.sync_frame(k % 256)
-            sync.timestamp = bus_time
-            bus_times.append(bus_time)
-            clock.now = bus_time + late / 2
-            core.tick()                            # a tick between the SYNC and its handling
-            clock.now = bus_time + late
-            core.on_message(sync)
-    finally:
-        core.close()
-    feedback = [r for r in map(p.decode, sent) if isinstance(r, proto.Feedback)]
-    node = SERVO_NODES[3]
-    rows = [(r.position, r.velocity) for r in feedback if r.node_id == node]
-    q, v = np.array(rows).T
-    t = np.array(bus_times)
+    t, q, v, _ = feedback_of_synced_gait(PAPER_EFFICIENT_GAIT, 0.0053, 400, 0.0025,
+                                         tick_between=True)
+    q, v = q[:, 3], v[:, 3]
     moved = (q[101:] - q[100:-1]) / np.diff(t[100:])
     mismatch = np.sqrt(np.mean((moved - v[101:]) ** 2)) / np.sqrt(np.mean(v[101:] ** 2))
     print(f'displacement / interval vs the interval mean velocity: {100 * mismatch:.2f} % RMS')
@@ -353,43 +365,17 @@ def test_feedback_is_the_body_at_the_syncs_instant_between_physics_steps():
 @pytest.mark.slow
 def test_the_ground_is_found_through_the_modules_feedback():
     """Issue 13, the terrain chain through the CAN protocol: the paper's shape at 0.05
-    m/s on paper_efficient, SYNC at 200 Hz in lock step, the FEEDBACK frames as the
-    bridge decodes them (positions quantized to 1e-4 rad, velocities to 1e-3 rad/s),
-    and the friction estimator on the last 8 s. Measured: C_T 1.0007, C_N 10.010 (true
-    1, 10), R^2 0.998; before the estimator integrated the mean velocities and the
-    emulator sampled at the SYNC's instant, R^2 -0.7 (the quantized positions
-    differentiated twice)."""
+    m/s on paper_efficient, SYNC at 200 Hz in lock step (each handled 1 ms late), the
+    FEEDBACK frames as the bridge decodes them (positions quantized to 1e-4 rad,
+    velocities to 1e-3 rad/s), and the friction estimator on the last 8 s. Measured:
+    C_T 1.0024, C_N 9.983 (true 1, 10), R^2 0.998; before the estimator integrated the
+    mean velocities and the emulator sampled at the SYNC's instant, R^2 -0.7 (the
+    quantized positions differentiated twice)."""
     from snake_gait.core import SerpenoidParams
     from snake_sim.core.model import SnakeModel
     from snake_sim.core.terrain import estimate_viscous_friction
-    clock = SimulatedClock()
-    core = EmulatorCore.open(virtual_config(), DESCRIPTION, clock=clock, wall_clock=clock,
-                             body=dynamics_body())
-    sent = []
-    core._send = sent.append
-    gait, period = SerpenoidParams(0.7, 0.8, 0.0, 1.856), 0.005
-    try:
-        p = core.protocol
-        core.on_message(p.heartbeat_frame(proto.HostState.ENABLED))
-        core.on_message(p.enable_frame(True))
-        start, bus_times = clock.now, []
-        for k in range(round(12.0 / period)):
-            bus_time = start + (k + 1) * period
-            clock.now = bus_time
-            q, dq, _ = serpenoid((k + 1) * period, gait, N_JOINTS)
-            for frame in (p.heartbeat_frame(proto.HostState.ENABLED), *p.setpoint_frames(q, dq)):
-                core.on_message(frame)
-            sync = p.sync_frame(k % 256)
-            sync.timestamp = bus_time
-            bus_times.append(bus_time - start)
-            clock.now = bus_time + 0.001               # handled 1 ms after it was sent
-            core.on_message(sync)
-    finally:
-        core.close()
-    feedback = [r for r in map(p.decode, sent) if isinstance(r, proto.Feedback)]
-    q, dq, tau = (np.array([[getattr(r, name) for r in feedback if r.node_id == node]
-                            for node in SERVO_NODES]).T for name in ('position', 'velocity', 'torque'))
-    t = np.array(bus_times)
+    t, q, dq, tau = feedback_of_synced_gait(SerpenoidParams(0.7, 0.8, 0.0, 1.856), 0.005,
+                                            2400, 0.001)
     window = t > t[-1] - 8.0
     found = estimate_viscous_friction(SnakeModel.from_description(DESCRIPTION), t[window],
                                       q[window], dq[window], tau[window])
