@@ -496,16 +496,23 @@ class BridgeCore(ClosedOnExit):
         every fresh module has answered, stamped with that SYNC (a set sampled at one
         instant). Every such SYNC, not just the newest: the FEEDBACK's torque is a mean
         over the interval since the previous SYNC, and a consumer that misses an
-        interval gets its work wrong. With no SYNC answered by all (a module silent
-        but not yet stale), the latest feedback of each joint. NaN for a joint never
-        heard from; a stale joint's values stay as last read.
+        interval gets its work wrong. While the last SYNC's answers are still coming in,
+        nothing newer (a set half of one SYNC and half of the one before is no sample).
+        Only when no SYNC has been answered by all for more than LATE_FEEDBACK_CYCLES
+        (a module silent but not yet stale), the latest feedback of each joint. NaN for
+        a joint never heard from; a stale joint's values stay as last read.
         """
         fresh = [m for m in self._servos if not m.stale and m.recent_feedback]
         common = set.intersection(*(set(m.recent_feedback) for m in fresh)) if fresh else set()
-        echoes = sorted((e for e in common if self._sync_sent_s[e] > stamp_s),
-                        key=lambda e: -((self._last_sync - e) % 256))        # oldest first
-        if echoes:
-            return [self._sync_set(echo) for echo in echoes]
+
+        def age(echo):                        # SYNCs sent since it
+            return (self._last_sync - echo) % 256
+        newest = min((age(e) for m in fresh for e in m.recent_feedback), default=0)
+        if common and min(map(age, common)) - newest <= LATE_FEEDBACK_CYCLES:
+            echoes = sorted((e for e in common if self._sync_sent_s[e] > stamp_s), key=age,
+                            reverse=True)                              # oldest first
+            if echoes or stamp_s > -math.inf:
+                return [self._sync_set(echo) for echo in echoes]
         latest = self._sync_set(None)
         return [latest] if latest.stamp_s > stamp_s or stamp_s == -math.inf else []
 

@@ -198,3 +198,33 @@ def test_a_stamp_near_now_is_not_warned(rig):
     _trajectory(rig.bridge, rig.now_s + 0.05, rig.now_s)
     rig.cycle()
     assert rig.bridge.counts['stamps_skewed'] == 0
+
+
+def test_a_sync_half_answered_gives_no_joint_state_until_all_have_answered(rig):
+    """A joint state is one SYNC's set: while the last SYNC's answers are still coming
+    in (a slow emulator, a loaded bus) nothing newer is published, then that SYNC's
+    whole set; the old rule published the latest of each joint, half of one SYNC and
+    half of the one before (sync_echo -1), and skipped the SYNC's own set after it
+    (the vcan VM's back-to-back test caught it)."""
+    bridge = rig.bridge
+    rig.cycle()
+    taken = bridge.joint_states_since(-float('inf'))[-1]
+    half_sync = bridge.last_sync
+    nodes = PROTOCOL.servo_node_ids
+    for node in nodes[:4]:
+        rig.inject(PROTOCOL.feedback_frame(node, 0.1, 0.0, 0.0, proto.ModuleState.ENABLED,
+                                           half_sync))
+    rig.now_s += PERIOD_S
+    bridge.step(rig.now_s)                    # reads the half; sends the next SYNC
+    waiting = bridge.joint_states_since(taken.stamp_s)
+    assert all(s.sync_echo != -1 for s in waiting), [s.sync_echo for s in waiting]
+    assert half_sync not in [s.sync_echo for s in waiting]
+    for node in nodes[4:]:
+        rig.inject(PROTOCOL.feedback_frame(node, 0.1, 0.0, 0.0, proto.ModuleState.ENABLED,
+                                           half_sync))
+    rig.now_s += PERIOD_S
+    bridge.step(rig.now_s)
+    since = waiting[-1].stamp_s if waiting else taken.stamp_s
+    complete = bridge.joint_states_since(since)
+    assert [s.sync_echo for s in complete] == [half_sync]
+    assert list(complete[0].positions) == pytest.approx([0.1] * len(nodes))
