@@ -54,6 +54,7 @@ from snake_description.description import load_description
 from snake_description.node_runner import run_node
 from snake_description.parameter_checks import positive_parameter
 
+from .core.friction import FRICTION_KINDS
 from .core.model import SnakeModel
 from .core.terrain import (
     FrictionEstimate,
@@ -67,7 +68,6 @@ from .core.terrain import (
 )
 
 DIAGNOSTIC_NAME = 'snake_sim: terrain_estimator'
-ARRAY_LAYOUT = ','.join(interface.TERRAIN_FRICTION_LAYOUT)   # friction:=viscous
 FEEDBACK_DEPTH = 200
 
 _PARAMETERS = {
@@ -80,7 +80,6 @@ _PARAMETERS = {
     'surface': ('', "surface whose C_T, C_N (mu_T, mu_N) start the search, '' = the default"),
     'friction': ('viscous', 'the ground model fitted: viscous (C_T, C_N) or coulomb (mu_T, mu_N)'),
 }
-FRICTION_KINDS = ('viscous', 'coulomb')
 ESTIMATORS = {'viscous': estimate_viscous_friction, 'coulomb': estimate_coulomb_friction}
 LAYOUTS = {'viscous': interface.TERRAIN_FRICTION_LAYOUT, 'coulomb': interface.TERRAIN_COULOMB_LAYOUT}
 

@@ -305,4 +305,8 @@ def test_a_joint_thrown_into_its_stop_bounces_back_as_the_continuous_model_does(
         loss = kinetic[0] - momenta(model, z, zd)[2]
         assert loss == pytest.approx(exact_loss, rel=0.1)                         # measured 4 %, 1 %
         errors.append(np.abs(np.r_[z, zd] - y[:, -1]).max())
+        print(f'stop at dt {1e3 * dt:g} ms: {1e3 * (joint_1.max() - SERVO.stop_angle):.2f} mrad in '
+              f'(LSODA {1e3 * exact_past:.2f}), damper loss {100 * (loss / exact_loss - 1):+.1f} % of '
+              f'LSODA\'s')
+    print(f'error ratio per halving of dt: {errors[0] / errors[1]:.2f}')
     assert errors[1] < errors[0] / 3.0                                            # measured 4.1
