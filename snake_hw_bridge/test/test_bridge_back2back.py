@@ -193,7 +193,7 @@ def rig_summary(rig) -> str:
                f'lag {m.lag_cycles}, state {m.reported_state}' for m in bridge.modules]
     return '\n'.join([
         f'bridge {bridge.state.name} ({bridge.reason}), cycles run {len(rig.cycle_times)}, '
-        f'last sync {bridge._last_sync}, rx dropped {bridge.rx.dropped}, '
+        f'last sync {bridge.last_sync}, rx dropped {bridge.rx.dropped}, '
         f'last rx error {bridge.last_rx_error!r}, bus {bridge.health}',
         f'bridge counts {dict(bridge.counts)}', *modules,
         f'bridge events {list(bridge.events)[-10:]}',
