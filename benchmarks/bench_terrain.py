@@ -6,6 +6,9 @@ windows of 4 and 8 s. Prints, per window, the ratio of the window's length to th
 estimate's CPU time (above 1: one core estimates faster than the data arrive, so a
 node can estimate window after window) and the estimate's error.
 
+Also, per surface, a warm start as terrain_estimator makes it (``period_s`` 2 s later,
+from the previous window's estimate: the ground changes slowly), the node's steady cost.
+
 ``--friction coulomb``: the same for Coulomb ground and
 :func:`estimate_coulomb_friction` (errors of mu_T, mu_N; ~10x the viscous cost).
 
@@ -26,6 +29,7 @@ from snake_sim.core.servo import ServoModel
 from snake_sim.core.terrain import estimate_coulomb_friction, estimate_viscous_friction
 
 GAIT = SerpenoidParams(alpha=0.5, beta=0.8, gamma=0.0, omega=3.0)
+NODE_PERIOD_S = 2.0     # s, terrain_estimator's default period_s
 
 
 def main() -> None:
@@ -44,15 +48,18 @@ def main() -> None:
         run = simulate(model, FrictionModel.from_surface(ground, kind=options.friction), GAIT,
                        duration=10.0, dt=1e-3, mode='servo',
                        servo=ServoModel.from_description(description), record=True)
-        for window_s in (4.0, 8.0):
-            t = run.trajectory['t']
-            keep = t <= t[0] + window_s
+        t = run.trajectory['t']
+        found = None
+        for start_s, window_s in ((0.0, 4.0), (0.0, 8.0), (NODE_PERIOD_S, 8.0)):
+            warm = start_s > 0.0          # from the estimate of the window before
+            keep = (t >= t[0] + start_s) & (t <= t[0] + start_s + window_s)
             data = [run.trajectory[k][keep][::10] for k in
                     ('t', 'joint_positions', 'joint_velocities', 'joint_torques')]
+            options_ = {'initial': (found.c_t, found.c_n)} if warm else {}
             start = time.process_time()
-            found = estimate(model, *data)
+            found = estimate(model, *data, **options_)
             cpu_s = time.process_time() - start
-            rows.append({'surface': surface, 'window_s': window_s,
+            rows.append({'surface': surface, 'window_s': window_s, 'warm_start': warm,
                          'window_per_cpu_second': window_s / cpu_s,
                          'evaluations': found.evaluations,
                          'c_t_error': found.c_t / truth[0] - 1.0,
@@ -62,7 +69,8 @@ def main() -> None:
         return
     names = ('mu_T', 'mu_N') if coulomb else ('C_T', 'C_N')
     for row in rows:
-        print(f"{row['surface']:16s} window {row['window_s']:3.0f} s: "
+        start = 'warm' if row['warm_start'] else 'cold'
+        print(f"{row['surface']:16s} window {row['window_s']:3.0f} s {start}: "
               f"{row['window_per_cpu_second']:5.2f}x faster than the data arrive "
               f"({row['evaluations']} model runs); {names[0]} error {100 * row['c_t_error']:+.3f} %, "
               f"{names[1]} {100 * row['c_n_error']:+.3f} %")

@@ -84,24 +84,27 @@ class FrictionModel:
         """m^2: tau_cm = -C_N * m * factor * omega (L^2/12 about the CM, or the paper's L^2/3)."""
         return link_length ** 2 / (3.0 if self.paper_torque else 12.0)
 
-    def link_forces(self, model, v_t, v_n, omega):
-        """Friction on every link, in its frame: ``(f_t, f_n, tau_cm, power)``.
+    def link_force_terms(self, model, v_t, v_n, omega):
+        """Friction on every link, in its frame: ``(f_t, f_n, tau_cm)``.
 
         Inputs (m/s, m/s, rad/s) of any common shape; outputs N, N, N*m about the
-        link's CM and W (the friction power, never positive), of the same shape.
+        link's CM, of the same shape.
         """
         m = model.link_mass
         if self.kind == 'viscous':
-            f_t = -m * self.c_t * v_t
-            f_n = -m * self.c_n * v_n
-            tau = -m * self.c_n * self.torque_factor(model.link_length) * omega
-            return f_t, f_n, tau, f_t * v_t + f_n * v_n + tau * omega
+            return (-m * self.c_t * v_t, -m * self.c_n * v_n,
+                    -m * self.c_n * self.torque_factor(model.link_length) * omega)
         s = self._unit_nodes * model.link_length                    # m from the CM
         v_t_j = v_t[..., None]
         v_n_j = v_n[..., None] + omega[..., None] * s
         load = (m * model.gravity) * self._unit_weights             # N at each point
         scale = load / np.sqrt(v_t_j * v_t_j + v_n_j * v_n_j + self.v_reg ** 2)
-        f_t_j = -self.mu_t * scale * v_t_j
         f_n_j = -self.mu_n * scale * v_n_j
-        power = np.sum(f_t_j * v_t_j + f_n_j * v_n_j, axis=-1)
-        return f_t_j.sum(axis=-1), f_n_j.sum(axis=-1), f_n_j @ s, power
+        return -self.mu_t * v_t * scale.sum(axis=-1), f_n_j.sum(axis=-1), f_n_j @ s
+
+    def link_forces(self, model, v_t, v_n, omega):
+        """:meth:`link_force_terms` and the friction power (W, never positive), same shape."""
+        f_t, f_n, tau = self.link_force_terms(model, v_t, v_n, omega)
+        # The distributed force's power too: v_t is uniform along a link and
+        # v_n(s) = v_n + omega * s, so the sum of f . v over its points is this.
+        return f_t, f_n, tau, f_t * v_t + f_n * v_n + tau * omega

@@ -174,20 +174,28 @@ def _viscous_rates(terms: ShapeTerms, scalar: bool):
 
 
 def _coulomb_rates(model, friction, terms: ShapeTerms):
-    """rate(j, h) -> (dh/dt, xi) at sample j, friction evaluated per stage (nonlinear)."""
+    """rate(j, h) -> (dh/dt, xi) at sample j, friction evaluated per stage (nonlinear).
+
+    The link velocities' map from h is precomputed for every sample (A h + b): the
+    rate runs 4 times per RK4 step in Python, on arrays of a few dozen numbers, so its
+    cost is the count of numpy calls."""
     n = model.n_links
-    gains, offsets = terms.velocity_gain, terms.velocity_offset
-    link_gains, link_offsets = terms.link_velocity_gain, terms.link_velocity_offset
+    offsets, link_gains = terms.velocity_offset, terms.link_velocity_gain
+    # Row-vector forms (h @ M): the same lines serve h of shape (3,) and (B, 3), M of
+    # shape (.., ..) and (B, .., ..).
+    to_xi = np.swapaxes(terms.velocity_gain, -1, -2).copy()               # (..., 3, 3)
+    to_links = np.swapaxes(link_gains @ terms.velocity_gain, -1, -2).copy()  # (..., 3, 3n)
+    at_rest = (link_gains @ offsets[..., None])[..., 0] + terms.link_velocity_offset
 
     def rate(j, h0, h1, h2):
-        h = np.array([h0, h1, h2]).T[..., None]                  # (3, 1) or (B, 3, 1)
-        xi = gains[j] @ h + offsets[j][..., None]
-        link_gain = link_gains[j]
-        v = (link_gain @ xi)[..., 0] + link_offsets[j]
-        f_t, f_n, tau, _ = friction.link_forces(model, v[..., :n], v[..., n:2 * n], v[..., 2 * n:])
-        force = (np.concatenate([f_t, f_n, tau], axis=-1)[..., None, :] @ link_gain)[..., 0, :]
+        h = np.array((h0, h1, h2)).T[..., None, :]               # (1, 3) or (B, 1, 3)
+        xi = (h @ to_xi[j])[..., 0, :] + offsets[j]
+        v = (h @ to_links[j])[..., 0, :] + at_rest[j]
+        f_t, f_n, tau = friction.link_force_terms(model, v[..., :n], v[..., n:2 * n],
+                                                  v[..., 2 * n:])
+        force = (np.concatenate((f_t, f_n, tau), axis=-1)[..., None, :] @ link_gains[j])[..., 0, :]
         f0, f1, f2 = force[..., 0], force[..., 1], force[..., 2]
-        u, w, om = xi[..., 0, 0], xi[..., 1, 0], xi[..., 2, 0]
+        u, w, om = xi[..., 0], xi[..., 1], xi[..., 2]
         return f0 + om * h1, f1 - om * h0, f2 - (u * h1 - w * h0), u, w, om
     return rate
 
