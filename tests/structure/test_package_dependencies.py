@@ -12,7 +12,8 @@ import pytest
 
 # What the robot's bridge must not load: the simulator, scipy's optimiser, matplotlib.
 FORBIDDEN = ('snake_sim', 'scipy.optimize', 'matplotlib')
-BRIDGE_MODULES = ('snake_hw_bridge', 'snake_hw_bridge.core.bridge', 'snake_hw_bridge.core.emulator',
+BRIDGE_MODULES = ('snake_hw_bridge', 'snake_hw_bridge.core.bridge', 'snake_hw_bridge.core.bridge_machine',
+                  'snake_hw_bridge.core.emulator',
                   'snake_hw_bridge.core.loopback', 'snake_hw_bridge.bridge_node',
                   'snake_hw_bridge.emulator_node', 'snake_hw_bridge.loopback_node')
 
