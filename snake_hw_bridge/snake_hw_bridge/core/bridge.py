@@ -5,9 +5,11 @@ decision: states, watchdogs, which frames go out, what FEEDBACK means): it turns
 happens (a control cycle, a frame read, a trajectory, a service call) into the
 machine's events and carries out the frames it answers with through a
 :class:`BridgeIO`, telling the machine whether each went out. One :meth:`BridgeCore.step`
-per control cycle reads what the modules sent (queued by python-can's Notifier thread),
-then runs the cycle. Services and trajectories arrive between steps on the same thread;
-trajectory messages are prepared on the intake thread. The node only translates messages.
+per control cycle takes the trajectories prepared since the last one, reads what the
+modules sent (queued by python-can's Notifier thread), then runs the watchdogs
+(:class:`Watch`) and the cycle's sending (:class:`Tick`). Services and trajectories
+arrive between steps on the same thread; trajectory messages are prepared on the
+intake thread. The node only translates messages.
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ import can
 
 from . import protocol as proto
 from .bridge_diagnostics import BridgeDiagnostics
-from .bridge_machine import (  # noqa: F401  (the machine's names: this module's API too)
+from .bridge_machine import (  # noqa: F401  (constants defined here before the split)
     HOST_STATE,
     STAMP_SKEW_WARN_S,
     STAMP_WARN_PERIOD_S,
@@ -33,6 +35,7 @@ from .bridge_machine import (  # noqa: F401  (the machine's names: this module's
     Tick,
     TrajectoryReady,
     TrajectoryRefused,
+    Watch,
 )
 from .bridge_state import (  # noqa: F401  (BridgeSettings, JointStateSample: this module's API too)
     LATE_FEEDBACK_CYCLES,
@@ -41,7 +44,15 @@ from .bridge_state import (  # noqa: F401  (BridgeSettings, JointStateSample: th
     BridgeState,
     JointStateSample,
 )
-from .canbus import BoundedRxQueue, BusConfig, BusHealth, ClosedOnExit, open_bus, start_periodic
+from .canbus import (
+    SEND_ERRORS,
+    BoundedRxQueue,
+    BusConfig,
+    BusHealth,
+    ClosedOnExit,
+    open_bus,
+    start_periodic,
+)
 from .diagnostics import DiagnosticItem
 from .trajectory import (
     TooManyPoints,
@@ -51,10 +62,6 @@ from .trajectory import (
     make_trajectory,
 )
 from .trajectory_intake import TrajectoryIntake
-
-# What a send can raise besides CanError: python-can's socketcan backend on a socket
-# closed under it (ValueError: fd -1; OSError), e.g. a heartbeat racing a shutdown.
-SEND_ERRORS = (can.CanError, OSError, ValueError)
 
 
 class BridgeIO(ClosedOnExit):
@@ -114,6 +121,7 @@ class PythonCanIO(BridgeIO):
         self.rx = BoundedRxQueue(rx_queue_size)
         self._heartbeat = start_periodic(bus, heartbeat, proto.HEARTBEAT_PERIOD_S, health)
         self.notifier = can.Notifier(bus, [self.rx], timeout=0.05)
+        self._closed = False
 
     def _send_frame(self, frame: can.Message) -> None:
         self.bus.send(frame, timeout=0.0)
@@ -125,6 +133,9 @@ class PythonCanIO(BridgeIO):
         self._heartbeat.modify_data(frame)
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         try:
             self._heartbeat.stop()
         except can.CanError:
@@ -282,6 +293,7 @@ class BridgeCore(ClosedOnExit):
         new_feedback = False
         for frame in self.io.receive():
             new_feedback |= self._run(FrameReceived(frame), now_s)
+        self._run(Watch(), now_s)
         self._run(Tick(), now_s)
         return new_feedback
 

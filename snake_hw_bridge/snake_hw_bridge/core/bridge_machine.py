@@ -2,10 +2,12 @@
 
 Everything the bridge decides is here: what a decoded frame means, the watchdogs,
 the transitions, which frames to send and what a frame that went out (or did not)
-changes. It never touches a bus: it answers each event with the frames to send and
-is told, by a :class:`FrameSent` event, whether each went out. :mod:`.bridge`
-(``BridgeCore``) is the shell that moves frames between this machine and a
-python-can bus, and runs the trajectory intake thread.
+changes. It never touches a bus and starts no thread: it answers each event with the
+frames to send and is told, by a :class:`FrameSent` event, whether each went out.
+One thread calls it (the node's executor); the bus's counters in ``health`` are also
+updated by the shell's heartbeat sender. :mod:`.bridge` (``BridgeCore``) is the shell
+that moves frames between this machine and a python-can bus, and runs the trajectory
+intake thread.
 
 States::
 
@@ -15,10 +17,12 @@ States::
     any      --emergency_stop / ESTOP frame seen--> ESTOP   (latched until enable(True))
     ENABLED/HOLDING --stale or faulted module, bus-off--> FAULT (modules disabled; latched)
 
-A control cycle (:class:`Tick`) sends the frames still owed (retries), the ESTOP
-repeat while latched, then the setpoints one by one and, once all of them went out,
-the SYNC that makes the modules apply them at once: without all setpoints the SYNC
-is skipped, so the modules keep the previous complete set instead of a mix.
+A control cycle is: trajectories prepared since the last one, the frames read, then
+:class:`Watch` (the watchdogs; what they send goes out, or is owed, before the rest
+of the cycle is decided), then :class:`Tick`: the frames still owed (retries), the
+ESTOP repeat while latched, then the setpoints one by one and, once all of them went
+out, the SYNC that makes the modules apply them at once: without all setpoints the
+SYNC is skipped, so the modules keep the previous complete set instead of a mix.
 """
 from __future__ import annotations
 
@@ -65,8 +69,13 @@ HOST_STATE = {BridgeState.DISABLED: proto.HostState.DISABLED,
 
 # -- events (what happened) ---------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
+class Watch:
+    """A control cycle begins: its count, the loop rate, the watchdogs."""
+
+
+@dataclasses.dataclass(frozen=True)
 class Tick:
-    """A control cycle: watchdogs, frames owed, setpoints and SYNC."""
+    """The control cycle's sending, after :class:`Watch`: frames owed, setpoints, SYNC."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +87,8 @@ class FrameReceived:
 
 @dataclasses.dataclass(frozen=True)
 class TrajectoryReady:
-    """A validated trajectory that arrived at ``received_s`` (s). Reply: the trajectory."""
+    """A validated trajectory that arrived at ``received_s`` (s), the time it is taken at
+    (the event's ``now_s`` is when the cycle got to it). Reply: the trajectory."""
     trajectory: Trajectory
     received_s: float
 
@@ -104,8 +114,10 @@ class EstopRequest:
 
 class Delivery(enum.Enum):
     """What a frame's fate changes (see :meth:`BridgeMachine.handle` for FrameSent)."""
-    COMMAND = 'command'      # must go out: owed and retried every cycle until sent
-    ONCE = 'once'            # this cycle's only (a retry, an ESTOP repeat): failure is counted
+    COMMAND = 'command'      # must go out: if refused, owed (retried every cycle until sent);
+                             # it replaces an owed frame of its id (a newer command)
+    ONCE = 'once'            # a refusal owes nothing (a retry, an ESTOP repeat); a retry
+                             # that goes out pays what was owed
     SETPOINT = 'setpoint'    # one of the cycle's setpoints: the next one only after it went out
     SYNC = 'sync'
 
@@ -139,7 +151,8 @@ class Reaction:
 
 @dataclasses.dataclass
 class _CycleSetpoints:
-    """The setpoints of the cycle under way: sent one by one, committed with the SYNC."""
+    """The setpoints of the cycle under way: sent one by one, the last setpoints once all
+    went out (whether the SYNC after them does or not)."""
     positions: np.ndarray
     velocities: np.ndarray
     frames: collections.deque
@@ -175,6 +188,7 @@ class BridgeMachine:
         self._setpoint_q: np.ndarray | None = None     # rad, the last setpoints sent
         self._setpoint_s = -math.inf                   # s, when they were sent
         self._cycle: _CycleSetpoints | None = None
+        self._sync_counter = 0                         # of the SYNC last handed out
         self.loop_rate = LoopRate()
         self.last_setpoints: tuple[np.ndarray, np.ndarray] | None = None
         self._syncs_sent = 0
@@ -190,7 +204,7 @@ class BridgeMachine:
         self._stamp_warned_s = -math.inf
         self.bits_seen = 0                            # worst-case bits of the frames sent and read
         self._reaction = Reaction()
-        self._handlers = {Tick: self._on_tick, FrameReceived: self._on_frame,
+        self._handlers = {Watch: self._on_watch, Tick: self._on_tick, FrameReceived: self._on_frame,
                           TrajectoryReady: self._on_trajectory,
                           TrajectoryRefused: self._on_refused, EnableRequest: self._on_enable,
                           EstopRequest: self._on_estop, FrameSent: self._on_sent}
@@ -225,6 +239,10 @@ class BridgeMachine:
         return reasons
 
     def _send(self, frame: can.Message, delivery: Delivery = Delivery.COMMAND) -> None:
+        if delivery is Delivery.COMMAND:
+            # A newer command replaces one still owed: a refused ENABLE(True) must not
+            # follow the ENABLE(False) of a fault.
+            self._owed.pop(frame.arbitration_id, None)
         self._reaction.outputs.append(Transmission(frame, delivery))
 
     # -- trajectories and requests ----------------------------------------------------------
@@ -289,10 +307,12 @@ class BridgeMachine:
         return f'emergency stop sent: {event.reason}'
 
     # -- the control cycle ------------------------------------------------------------------
-    def _on_tick(self, event: Tick, now_s: float) -> None:
+    def _on_watch(self, event: Watch, now_s: float) -> None:
         self.counts['cycles'] += 1
         self.loop_rate.tick(now_s)
         self._watch(now_s)
+
+    def _on_tick(self, event: Tick, now_s: float) -> None:
         for frame_id in sorted(self._owed):
             self._send(self._owed[frame_id], Delivery.ONCE)
         if self.state is BridgeState.ESTOP and \
@@ -314,10 +334,11 @@ class BridgeMachine:
         q, dq, clamped = self.limiter.apply(q, dq, self._setpoint_q, dt)
         self.counts['setpoint_clamps'] += clamped
         self._cycle = _CycleSetpoints(q, dq, collections.deque(self.protocol.setpoint_frames(q, dq)))
-        self._send(self._cycle.frames.popleft(), Delivery.SETPOINT)
+        self._on_setpoint_sent(True, now_s)
 
     def _send_sync(self) -> None:
-        self._send(self.protocol.sync_frame((self._last_sync + 1) % 256), Delivery.SYNC)
+        self._sync_counter = (self._last_sync + 1) % 256
+        self._send(self.protocol.sync_frame(self._sync_counter), Delivery.SYNC)
 
     def _on_sent(self, event: FrameSent, now_s: float) -> None:
         frame, delivery = event.transmission.frame, event.transmission.delivery
@@ -333,12 +354,15 @@ class BridgeMachine:
         elif delivery is Delivery.SETPOINT:
             self._on_setpoint_sent(event.sent, now_s)
         elif delivery is Delivery.SYNC and event.sent:
-            self._last_sync = (self._last_sync + 1) % 256
+            self._last_sync = self._sync_counter
             self._sync_sent_s[self._last_sync] = now_s
             self._syncs_sent += 1
 
     def _on_setpoint_sent(self, sent: bool, now_s: float) -> None:
+        """The cycle's next setpoint, or its SYNC once all went out."""
         cycle, self._cycle = self._cycle, None
+        if cycle is None:
+            return                   # not this machine's cycle (a caller's mistake)
         if not sent:
             self.counts['cycles_without_sync'] += 1
         elif cycle.frames:
@@ -355,7 +379,7 @@ class BridgeMachine:
         self.counts['rx_frames'] += 1
         self.bits_seen += worst_case_frame_bits(min(len(msg.data), 8))
         if msg.is_error_frame:
-            self._on_bus_change(self.health.on_error_frame(msg), now_s)
+            self._on_bus_change(self.health.on_error_frame(msg))
             return False
         try:
             record = self.protocol.decode(msg)
@@ -369,7 +393,7 @@ class BridgeMachine:
             self.last_rx_error = str(exc)
             return False
         self.counts['rx_valid'] += 1
-        self._on_bus_change(self.health.on_data_frame(), now_s)
+        self._on_bus_change(self.health.on_data_frame())
         return self._on_record(record, now_s)
 
     def _on_record(self, record, now_s: float) -> bool:
@@ -419,7 +443,7 @@ class BridgeMachine:
         module.unconfirmed_state = None
         module.reported_state = state
 
-    def _on_bus_change(self, change: str | None, now_s: float) -> None:
+    def _on_bus_change(self, change: str | None) -> None:
         if change == 'bus-off':
             self._event(Level.ERROR, 'CAN bus-off: the controller stopped transmitting')
             self._fault('CAN bus-off')

@@ -186,15 +186,20 @@ class BusHealth:
         self.last_tx_error = f'{type(exc).__name__}: {exc}'
 
 
+# What a send can raise besides CanError: python-can's socketcan backend on a socket
+# closed under it (ValueError: fd -1; OSError), e.g. a heartbeat racing a shutdown.
+SEND_ERRORS = (can.CanError, OSError, ValueError)
+
+
 def send_without_blocking(bus: can.BusABC, msg: can.Message, health: BusHealth) -> bool:
     """Send ``msg`` or count why not; never blocks (timeout 0), never raises CanError.
 
     Also catches what python-can's socketcan backend raises for a socket closed
-    under it (ValueError: fd -1; OSError), e.g. a heartbeat racing a shutdown."""
+    under it (SEND_ERRORS)."""
     try:
         bus.send(msg, timeout=0.0)
         return True
-    except (can.CanError, OSError, ValueError) as exc:
+    except SEND_ERRORS as exc:
         health.on_send_error(exc)
         return False
 

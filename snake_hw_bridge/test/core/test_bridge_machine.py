@@ -16,6 +16,7 @@ from snake_hw_bridge.core.bridge_machine import (
     EstopRequest,
     FrameReceived,
     Tick,
+    Watch,
 )
 from snake_hw_bridge.core.bridge_state import BridgeSettings, BridgeState
 from snake_hw_bridge.core.canbus import BusHealth
@@ -33,10 +34,12 @@ class ScriptedIO(BridgeIO):
         super().__init__(health)
         self.refuse = lambda frame: False
         self.sent: list[tuple[int, bool]] = []        # (arbitration id, went out)
+        self.offered: list[tuple[can.Message, bool]] = []   # every frame, went out, in order
         self.heartbeats: list[proto.HostState] = []
 
     def _send_frame(self, frame: can.Message) -> None:
         refused = self.refuse(frame)
+        self.offered.append((frame, not refused))
         self.sent.append((frame.arbitration_id, not refused))
         if refused:
             raise can.CanOperationError('Transmit buffer full')
@@ -54,16 +57,18 @@ class Machine:
     def run(self, event):
         return carry_out(self.machine, event, self.now_s, self.io)
 
-    def cycle(self) -> list[tuple[int, bool]]:
-        """Every module answers the last SYNC, then one control cycle: what it sent."""
+    def cycle(self, state=proto.ModuleState.ENABLED) -> list[tuple[int, bool]]:
+        """Every module answers the last SYNC (and reports ``state``), then one control
+        cycle as BridgeCore.step runs it: what it sent."""
         for node in PROTOCOL.servo_node_ids:
             self.run(FrameReceived(PROTOCOL.feedback_frame(
-                node, 0.1, 0.0, 0.0, proto.ModuleState.ENABLED, max(self.machine.last_sync, 0))))
+                node, 0.1, 0.0, 0.0, state, max(self.machine.last_sync, 0))))
         for node in PROTOCOL.node_ids:
             self.run(FrameReceived(PROTOCOL.status_frame(
-                node, 24.0, 30.0, proto.FaultCode.NONE, proto.ModuleState.ENABLED)))
+                node, 24.0, 30.0, proto.FaultCode.NONE, state)))
         self.io.sent.clear()
         self.now_s += SETTINGS.period_s
+        self.run(Watch())
         self.run(Tick())
         return list(self.io.sent)
 
@@ -76,12 +81,13 @@ class Machine:
     def enabled(self) -> 'Machine':
         self.heard()
         assert self.run(EnableRequest(True)) == (True, 'enabled')
-        self.cycle()
+        for _ in range(SETTINGS.feedback_timeout_cycles + 2):    # past the enable's grace
+            self.cycle()
         assert self.machine.state is BridgeState.ENABLED
         return self
 
 
-def test_a_cycle_sends_its_setpoints_one_by_one_then_the_sync():
+def test_a_cycle_sends_its_setpoints_then_the_sync():
     rig = Machine().enabled()
     sync = rig.machine.last_sync
     assert rig.cycle() == [(i, True) for i in CYCLE_IDS]
@@ -129,11 +135,61 @@ def test_an_estop_drops_an_owed_enable_and_repeats_while_latched():
     assert rig.io.sent == [(proto.ESTOP_ID, True)]
     assert rig.machine.state is BridgeState.ESTOP
     assert rig.io.heartbeats[-1] is proto.HostState.ESTOP
-    sent = rig.cycle()
-    assert (proto.ENABLE_ID, True) not in sent            # the owed ENABLE must not follow
-    repeats = 0
-    while repeats < 2:
-        sent = rig.cycle()
-        assert sent[-1] == (proto.SYNC_ID, True) and proto.SETPOINT_IDS[0] not in dict(sent)
-        repeats += sent.count((proto.ESTOP_ID, True))
+    # The owed ENABLE never follows; the ESTOP repeats every ESTOP_REPEAT_PERIOD_S.
+    cycles = [rig.cycle() for _ in range(round(3 * proto.ESTOP_REPEAT_PERIOD_S
+                                                / SETTINGS.period_s))]
+    assert all(sent[-1] == (proto.SYNC_ID, True) and (proto.ENABLE_ID, True) not in sent
+               and proto.SETPOINT_IDS[0] not in dict(sent) for sent in cycles)
+    repeats = [k for k, sent in enumerate(cycles) if (proto.ESTOP_ID, True) in sent]
+    gap = round(proto.ESTOP_REPEAT_PERIOD_S / SETTINGS.period_s)     # to a cycle
+    assert len(repeats) >= 2 and set(map(int.__sub__, repeats[1:], repeats)) <= {gap, gap + 1}
     assert rig.machine.state is BridgeState.ESTOP
+
+
+def test_a_fault_s_refused_disable_goes_again_in_its_cycle_and_nothing_older_after_it():
+    rig = Machine().enabled()
+    rig.io.refuse = lambda frame: frame.arbitration_id == proto.ENABLE_ID
+    sent = rig.cycle(state=proto.ModuleState.DISABLED)     # modules drop out: a fault
+    assert rig.machine.state is BridgeState.FAULT
+    assert sent == [(proto.ENABLE_ID, False), (proto.ENABLE_ID, False), (proto.SYNC_ID, True)]
+    rig.io.refuse = lambda frame: False
+    rig.io.sent.clear()
+    sent = rig.cycle(state=proto.ModuleState.DISABLED)
+    assert sent == [(proto.ENABLE_ID, True), (proto.SYNC_ID, True)]
+    assert rig.io.offered[-2][0].data[0] == 0               # ENABLE(False), the owed one
+
+
+def test_an_enable_still_owed_when_a_fault_disables_never_goes_out():
+    rig = Machine().heard()
+    refusing = True                                        # ENABLE(True) refused until then
+    rig.io.refuse = lambda frame: refusing and frame.arbitration_id == proto.ENABLE_ID \
+        and frame.data[0] == 1
+    rig.run(EnableRequest(True))
+    for _ in range(SETTINGS.feedback_timeout_cycles + 2):  # never enabled: past the grace
+        rig.cycle(state=proto.ModuleState.DISABLED)
+    assert rig.machine.state is BridgeState.FAULT
+    refusing = False
+    for _ in range(3):
+        rig.cycle(state=proto.ModuleState.DISABLED)
+    enables = [(frame.data[0], went_out) for frame, went_out in rig.io.offered
+               if frame.arbitration_id == proto.ENABLE_ID]
+    assert (1, True) not in enables and enables[-1] == (0, True), enables
+
+
+def test_a_module_reporting_estop_gives_one_estop_in_that_cycle():
+    rig = Machine().enabled()
+    sent = rig.cycle(state=proto.ModuleState.ESTOP)
+    assert rig.machine.state is BridgeState.ESTOP
+    assert sent.count((proto.ESTOP_ID, True)) == 1, sent
+
+
+def test_a_refused_sync_keeps_its_counter_for_the_next():
+    rig = Machine().enabled()
+    sync = rig.machine.last_sync
+    rig.io.refuse = lambda frame: frame.arbitration_id == proto.SYNC_ID
+    assert rig.cycle()[-1] == (proto.SYNC_ID, False)
+    assert rig.machine.last_sync == sync
+    rig.io.refuse = lambda frame: False
+    rig.cycle()
+    assert rig.machine.last_sync == (sync + 1) % 256
+    assert rig.io.offered[-1][0].data[0] == (sync + 1) % 256
