@@ -51,8 +51,14 @@ BODY_ENTRY_POINTS = 'snake_hw_bridge.emulator_bodies'
 DEFAULT_PHYSICS_RATE_HZ = 1000.0                 # Hz, a physics body's fixed step rate
 PHYSICS_RATE_RANGE_HZ = (100.0, 5000.0)          # Hz; above, one core cannot keep up
 # A SYNC's FEEDBACK is the body's at the SYNC's bus time stamp, back-dated from the
-# handling time by at most this (s): beyond, the joint speeds no longer tell where it was.
-MAX_SAMPLE_BACKDATE_S = 0.02
+# handling time by at most this (s): beyond, the stamp is taken for a clock mismatch.
+# The timer ticks advance the body only to this long before their time, so a SYNC
+# handled late (a stalled Notifier thread: 20-90 ms seen on the 2-core machine with a
+# busy process beside it) finds its instant not yet stepped past. With 20 ms, a burst
+# of SYNCs handled together after a stall was sampled at instants 1 ms apart while
+# they went out 14 ms apart, the ticks had stepped the body past their instants,
+# and the friction estimator's fits through the bridge scattered (R^2 0.61-0.97).
+MAX_SAMPLE_BACKDATE_S = 0.25
 # Answer latency: SYNC received (its bus time stamp) -> FEEDBACK sent, over the last
 # LATENCY_WINDOW SYNCs. Real firmware answers within a fraction of a millisecond; the
 # emulator's Notifier thread on a loaded host has been measured 96-350 ms late, so its
@@ -327,7 +333,9 @@ class EmulatorCore(ClosedOnExit):
         """Watchdog, delayed replies and STATUS frames; call every EMULATOR_TICK_PERIOD_S."""
         with self._lock:
             now = self._clock() if now is None else now
-            self._advance(now)
+            # Not past the instant of a SYNC that may still be in flight (see
+            # MAX_SAMPLE_BACKDATE_S); the SYNCs advance the body while they come.
+            self._advance(now - MAX_SAMPLE_BACKDATE_S if self._backdates else now)
             if now - self._heartbeat_s > self.watchdog_timeout_s:
                 for node in self.node_ids:
                     if self.states[node] is proto.ModuleState.ENABLED:
@@ -363,8 +371,15 @@ class EmulatorCore(ClosedOnExit):
                           f'fault {self.faults.fault_code.name}', Level.ERROR)
 
     def _advance(self, now: float) -> None:
-        # A long gap (a paused process) is not integrated in one go.
-        self.servos.advance(min(now - self._updated_s, 0.1))
+        """The body to ``now`` (s, this clock); never back: a tick given an older time
+        (LoopbackRig's, its cycle's start) set the body's clock back before, and the next
+        SYNC stepped that stretch twice (the body ran 0.9 % fast, its FEEDBACK's mean
+        velocities times their intervals fell 1.4 % short of the displacements)."""
+        if now <= self._updated_s:
+            return
+        # A long gap (a paused process) is not integrated in one go; the ticks' hold-back
+        # is (the first SYNC after a pause of the SYNCs steps it).
+        self.servos.advance(min(now - self._updated_s, MAX_SAMPLE_BACKDATE_S + 0.1))
         self._updated_s = now
 
     def _set(self, node: int, state: proto.ModuleState, drive: Drive, text: str,
