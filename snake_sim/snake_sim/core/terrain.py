@@ -13,9 +13,12 @@ spline through q and dq, so the velocities are the measured ones), from rest at 
 window's start; the joint torques are the inverse dynamics of the whole motion
 (:func:`.kinematic.reconstruct`). The fit is scipy's ``least_squares`` on log C_T and
 log C_N (both stay positive; relative steps), over the samples after ``burn_in_s``
-(the base's unknown initial velocity dies out in about 1/C_N). The covariance comes
+(the base's unknown initial velocity dies out in about 1/C_N), matching the torques
+averaged over runs of samples of at least FIT_INTERVAL_S (0.1 s), each weighted by
+its length. The samples' instants come from their stamps and, for each interval, from
+the displacement its mean velocity made (:func:`sample_instants`). The covariance comes
 from the Jacobian at the optimum, scaled by the residual variance; R^2 is the share
-of the measured torque variance the model explains.
+of the measured (0.1 s mean) torque variance the model explains.
 
 Identifiability. Viscous friction is linear in the velocities: at fixed C_T/C_N the
 torques scale with C_N (apart from the small inertial part), and the base motion,
@@ -73,16 +76,88 @@ class FrictionEstimate:
         return self.c_t / self.c_n
 
 
-# A stamp interval this many times the window's median is a gap (a refused sample):
-# the integration of the mean velocities starts again after it.
-GAP_FACTOR = 1.5
+# A stamp interval this many times the window's median is a gap (joint states lost for
+# a while, not one late control cycle): the interval-mean velocities do not span it, so
+# its length is the stamps' and the integration of the velocities starts again after
+# it. It was 1.5: through the CAN bridge every late control cycle (7-12 ms at 200 Hz)
+# then started a stretch of its own, placed by a few quantized positions, and the
+# steps between stretches buried the torques.
+GAP_FACTOR = 10.0
+# How well a displacement tells the length of a sample's interval (rad: two positions
+# quantized to 1e-4 rad on the bus), and the least the stamp intervals are trusted to
+# (s); how well they are is measured on each window: see sample_instants.
+DISPLACEMENT_SIGMA_RAD = 1e-4
+MIN_STAMP_SIGMA_S = 1e-7
+# The fit compares the measured and the model's torques averaged over runs of samples
+# at least this long (s), each counted by its length (WEIGHT_BY_INTERVAL): within a
+# control cycle the servo torque swings with what 200 Hz samples do not resolve (its
+# response to each new setpoint, to a late SYNC's aged reference), and over a tenth of
+# a second that averages out while the gait's torque (periods of seconds) does not.
+# Through the bridge, sample by sample, the few means after a late cycle carried most
+# of the misfit (probe_hil_power --estimate prints the fit without them).
+FIT_INTERVAL_S = 0.1
+WEIGHT_BY_INTERVAL = True
+
+
+def _gaps(steps: np.ndarray) -> np.ndarray:
+    """Indices of the samples that follow a gap (see GAP_FACTOR)."""
+    if not len(steps):
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(steps > GAP_FACTOR * np.median(steps)) + 1
+
+
+def sample_instants(t, q, dq) -> np.ndarray:
+    """s (T,): when the samples were taken, from the stamps ``t`` and from the samples
+    themselves. Each sample's velocity is the mean over its interval, so the
+    displacement to it is that mean times the interval's length: over all joints, the
+    least-squares length, weighted against the stamp interval (displacements known to
+    DISPLACEMENT_SIGMA_RAD; stamp intervals to what they differ from the data's by in
+    this window, robustly: float joint states keep their stamps, a body at rest too).
+    Their sum is tied to the stamps by a robust line (offset and rate from the medians
+    of two halves): the stamps keep the long run, the data the intervals.
+
+    Why: through the CAN bridge the stamp is the host's control cycle start, and the SYNC
+    (the instant the modules sample) goes out later, by 1.4 ms on average, scattered by
+    as much and up to 70 ms on a loaded machine; the intervals the means cover then
+    differ from the stamps' by ~1 ms RMS, from the data's by ~10 us
+    (``benchmarks/probe_hil_power.py --estimate`` prints both)."""
+    t, q, dq = (np.asarray(a, dtype=float) for a in (t, q, dq))
+    steps = np.diff(t)
+    if not len(steps):
+        return t.copy()
+    moved, speed = np.diff(q, axis=0), dq[1:]
+    along, squared = np.sum(speed * moved, axis=1), np.sum(speed * speed, axis=1)
+    # How far the stamp intervals are from what the data say (robust: a normal's sigma
+    # from the median deviation where the joints move), at least MIN_STAMP_SIGMA_S.
+    moving = squared > 1e-6
+    stamp_sigma = MIN_STAMP_SIGMA_S
+    if moving.any():
+        deviation = np.abs(steps[moving] - along[moving] / squared[moving])
+        stamp_sigma = max(1.4826 * float(np.median(deviation)), MIN_STAMP_SIGMA_S)
+    weight_q, weight_t = DISPLACEMENT_SIGMA_RAD ** -2, stamp_sigma ** -2
+    lengths = (weight_q * along + weight_t * steps) / (weight_q * squared + weight_t)
+    median = np.median(steps)
+    lengths = np.clip(lengths, 0.02 * median, GAP_FACTOR * median)
+    gaps = _gaps(steps) - 1
+    lengths[gaps] = steps[gaps]
+    summed = np.concatenate([[0.0], np.cumsum(lengths)])
+    # t ~ t_0 + summed (1 + rate) + offset, robustly: stamps have outliers of tens of ms
+    off = t - t[0] - summed
+    half = len(t) // 2
+    rate = 0.0
+    if half >= 2 and summed[-1] > summed[half - 1]:
+        rate = float((np.median(off[half:]) - np.median(off[:half]))
+                     / (np.median(summed[half:]) - np.median(summed[:half])))
+    instants = t[0] + summed * (1.0 + rate)
+    return instants + np.median(t - instants)
 
 
 def positions_from_interval_means(t, q, dq) -> np.ndarray:
-    """rad (T, n): the joint positions at the stamps as the integral of the interval-mean
-    velocities (each sample's dq is the mean over the interval since the one before, so
-    dq_k (t_k - t_(k-1)) is that interval's displacement), placed by the measured
-    positions (the mean offset per stretch between gaps).
+    """rad (T, n): the joint positions at the instants ``t`` as the integral of the
+    interval-mean velocities (each sample's dq is the mean over the interval since the
+    one before, so dq_k (t_k - t_(k-1)) is that interval's displacement), placed by the
+    measured positions (the median offset per stretch between gaps: a sample whose
+    stamp is tens of ms off does not move its stretch).
 
     Why: positions cross the bus quantized (FEEDBACK POSITION: 1e-4 rad), and twice
     differentiated at 200 Hz that is ~3 rad/s^2 of noise in the accelerations, which
@@ -91,12 +166,11 @@ def positions_from_interval_means(t, q, dq) -> np.ndarray:
     float joint states the two agree to rounding."""
     t, q, dq = (np.asarray(a, dtype=float) for a in (t, q, dq))
     steps = np.diff(t)
-    gaps = np.flatnonzero(steps > GAP_FACTOR * np.median(steps)) + 1 if len(steps) else []
     out = np.empty_like(q)
-    for part in np.split(np.arange(len(t)), gaps):
+    for part in np.split(np.arange(len(t)), _gaps(steps)):
         travelled = np.vstack([np.zeros(q.shape[1]),
                                np.cumsum(dq[part[1:]] * steps[part[1:] - 1][:, None], axis=0)])
-        out[part] = travelled + (q[part] - travelled).mean(axis=0)
+        out[part] = travelled + np.median(q[part] - travelled, axis=0)
     return out
 
 
@@ -162,7 +236,7 @@ def model_odometry(model, friction: FrictionModel, t, q, dq,
     base starts from rest: its first ~1/C_N s carry that transient (start the figures
     after it)."""
     t, q, dq, _ = check_window(t, q, dq, np.zeros_like(np.asarray(q, dtype=float)))
-    motion = JointMotion(t, q, dq, step_s)
+    motion = JointMotion(sample_instants(t, q, dq), q, dq, step_s)
     _, _, pose = _predicted_base(model, friction, motion)
     return ModelOdometry(motion.grid[::2], pose[:, 0], pose[:, 1], pose[:, 2])
 
@@ -277,12 +351,24 @@ def _ground(kind: str, tangential: float, normal: float) -> FrictionModel:
     return FrictionModel(c_t=tangential, c_n=normal)
 
 
+def _fit_intervals(t: np.ndarray, fitted: np.ndarray, length_s: float) -> np.ndarray:
+    """Indices into ``t`` of the bounds of the intervals the fit compares: runs of the
+    consecutive samples ``fitted`` (each covering the interval since the one before),
+    each run at least ``length_s`` long (0: every sample its own), the rest dropped."""
+    bounds = [int(fitted[0]) - 1]
+    for k in fitted:
+        if t[k] - t[bounds[-1]] >= length_s - 1e-12:
+            bounds.append(int(k))
+    return np.asarray(bounds)
+
+
 def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_inertia,
                        step_s) -> FrictionEstimate:
     """The least-squares fit of the (tangential, normal) coefficients of ``kind``."""
     t, q, dq, tau = check_window(t, q, dq, tau)
     if q.shape[1] != model.n_joints:
         raise ValueError(f'{q.shape[1]} joints, the model has {model.n_joints}')
+    t = sample_instants(t, q, dq)
     motion = JointMotion(t, q, dq, step_s)
     step_times = motion.grid[::2]
     fitted = t >= t[0] + burn_in_s
@@ -291,7 +377,21 @@ def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_ine
     if fitted.sum() < MIN_SAMPLES:
         raise ValueError(f'{int(fitted.sum())} samples after the {burn_in_s:g} s burn-in, '
                          f'need {MIN_SAMPLES}: a longer window')
-    measured = tau[fitted]
+    bounds = _fit_intervals(t, np.flatnonzero(fitted), FIT_INTERVAL_S)
+    if len(bounds) - 1 < MIN_SAMPLES:
+        raise ValueError(f'{len(bounds) - 1} fit intervals of {FIT_INTERVAL_S:g} s after the '
+                         f'{burn_in_s:g} s burn-in, need {MIN_SAMPLES}: a longer window')
+    # The measured efforts' mean over each fit interval (each sample's effort is the
+    # mean over its own interval, so weighted by its length).
+    impulse = np.vstack([np.zeros(tau.shape[1]),
+                         np.cumsum(tau[1:] * np.diff(t)[:, None], axis=0)])
+    lengths = np.diff(t[bounds])
+    measured = np.diff(impulse[bounds], axis=0) / lengths[:, None]
+    # Each interval's residual counts by its length (relative to the median): the torque
+    # swings with what the samples do not resolve (the servo's response to each new
+    # setpoint), and a mean over a short interval carries more of that swing.
+    weights = np.sqrt(lengths / np.median(lengths))[:, None] if WEIGHT_BY_INTERVAL else \
+        np.ones((len(lengths), 1))
     evaluations = 0
 
     def residuals(log_c):
@@ -302,10 +402,10 @@ def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_ine
                                           motion, rotor_inertia)
         # the model's torque averaged over each sample's interval, as the efforts are
         integral = integrate.cumulative_trapezoid(torques, step_times, axis=0, initial=0.0)
-        ends = np.column_stack([np.interp(t, step_times, integral[:, j])
+        ends = np.column_stack([np.interp(t[bounds], step_times, integral[:, j])
                                 for j in range(torques.shape[1])])
-        means = np.diff(ends, axis=0) / np.diff(t)[:, None]
-        return (means[fitted[1:]] - measured).ravel()
+        means = np.diff(ends, axis=0) / lengths[:, None]
+        return (weights * (means - measured)).ravel()
 
     low, high = np.log(C_BOUNDS)
     start = np.clip(np.log(np.asarray(initial, dtype=float)), low, high)
@@ -319,11 +419,12 @@ def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_ine
         c_t_std, c_n_std = (float(math.sqrt(max(v, 0.0))) for v in np.diag(covariance))
     except np.linalg.LinAlgError:
         c_t_std = c_n_std = math.inf
-    spread = measured - measured.mean(axis=0)
+    spread = weights * (measured - np.average(measured, axis=0, weights=weights[:, 0]))
     r_squared = 1.0 - float(result.fun @ result.fun) / float(np.sum(spread * spread))
     return FrictionEstimate(c_t=c_t, c_n=c_n, c_t_relative_std=c_t_std, c_n_relative_std=c_n_std,
                             r_squared=r_squared,
-                            rms_residual=float(math.sqrt(np.mean(result.fun ** 2))),
+                            rms_residual=float(math.sqrt(np.mean(
+                                (result.fun.reshape(measured.shape) / weights) ** 2))),
                             samples=int(fitted.sum()), evaluations=evaluations,
                             success=bool(result.success), message=str(result.message),
                             kind=kind)
