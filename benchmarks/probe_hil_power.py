@@ -10,10 +10,19 @@ figures' rule (mean torque times displacement per interval,
 ``snake_energy.core.figures.interval_work``) and the plain mean of tau*dq over the
 samples, with their ratios to the body. ``--load N`` runs N busy processes beside it
 (a loaded robot computer: late SYNCs, loops catching up). The README's section on
-power through the bridge quotes its runs. ``--estimate`` also fits the ground to the
-last 8 s of those joint states (``snake_sim.core.terrain.estimate_viscous_friction``,
-as terrain_estimator does: the terrain chain through the CAN bridge) and prints C_T,
-C_N and R^2 against paper_efficient's 1, 10 1/s.
+power through the bridge quotes its runs. It prints how much physics the body
+stepped in the run's wall time (the two agree when the emulator's clock never goes
+back). ``--estimate`` also fits the ground to the last 8 s of those joint states
+(``snake_sim.core.terrain.estimate_viscous_friction``, as terrain_estimator does: the
+terrain chain through the CAN bridge) and prints C_T, C_N and R^2 against
+paper_efficient's 1, 10 1/s; how far the stamps' intervals and those of
+``terrain.sample_instants`` are from the intervals the means cover (the instants the
+emulator sampled its body at, read off ``EmulatorCore._on_sync``); the fit on those
+instants (what stamps at the SYNC's send would give); and the fit without what issue
+13's live chain added (the stamps for instants, gaps at 1.5x, sample by sample,
+unweighted). Measured on the 2-core machine, five runs, two with ``--load 1``: C_T
+0.989-1.003, C_N 9.83-10.09, R^2 0.997-0.9999; without: C_T 0.41-1.00, C_N 9.40-13.0,
+R^2 -15.8-0.96.
 
 Usage: ``python benchmarks/probe_hil_power.py [--seconds S] [--periods N] [--load N]
 [--estimate]``.
@@ -77,6 +86,8 @@ def main() -> None:
                              position_limit=suite.DESCRIPTION.limits.position,
                              amplitude_rate=1.0, omega_rate=1.0, ramp_time=0.5)
         gait.enable(True)
+        instants = _record_sample_instants(rig.emulator)
+        stepped = (body.steps, time.monotonic())
         times, q, dq = stream_first_points(gait, args.seconds + 5.0, 100)
         start = time.monotonic()
         rig.bridge.set_trajectory(suite.NAMES, times, q, dq, start, start)
@@ -90,6 +101,7 @@ def main() -> None:
             body_work.append((now, body.interval_means.work_j, body.interval_means.time_s))
             return now - start > args.seconds
         rig.run_until(sample, args.seconds + 15.0)
+        stepped = ((body.steps - stepped[0]) * body.dt, time.monotonic() - stepped[1])
     for hog in hogs:
         hog.terminate()
     t = np.array([s.stamp_s for s in states])
@@ -107,24 +119,77 @@ def main() -> None:
           f'body {truth:.4f} W; joint states ({len(t)}, one per SYNC): work rule {rule:.4f} W '
           f'(ratio {rule / truth:.3f}), plain mean of tau*dq {plain:.4f} W '
           f'(ratio {plain / truth:.3f})')
+    print(f'the body stepped {stepped[0]:.3f} s of physics in {stepped[1]:.3f} s')
     if args.estimate:
-        _estimate(suite.DESCRIPTION, states)
+        _estimate(suite.DESCRIPTION, states, instants)
 
 
-def _estimate(description, states) -> None:
+def _record_sample_instants(emulator) -> list:
+    """(SYNC counter, s): the instants (monotonic) the emulator sampled its body at for
+    each SYNC it answered, as it goes (the probe listens in on EmulatorCore._on_sync)."""
+    instants = []
+    answer = emulator._on_sync
+
+    def on_sync(counter, now, sync_s):
+        instants.append((counter, sync_s))
+        answer(counter, now, sync_s)
+    emulator._on_sync = on_sync
+    return instants
+
+
+def _sampled_at(states, instants) -> np.ndarray:
+    """s: each joint state's instant in the emulator (its SYNC's first answer at or after
+    its stamp), NaN if none."""
+    by_counter = {}
+    for counter, sync_s in instants:
+        by_counter.setdefault(counter, []).append(sync_s)
+    out = []
+    for s in states:
+        after = [x for x in by_counter.get(s.sync_echo, ()) if s.stamp_s - 1e-3 <= x]
+        out.append(min(after) if after else np.nan)
+    return np.array(out)
+
+
+def _estimate(description, states, instants) -> None:
+    from snake_sim.core import terrain
     from snake_sim.core.model import SnakeModel
-    from snake_sim.core.terrain import estimate_viscous_friction
+    model = SnakeModel.from_description(description)
     t = np.array([s.stamp_s for s in states])
     kept = t > t[-1] - 8.0
-    found = estimate_viscous_friction(
-        SnakeModel.from_description(description), t[kept],
-        *(np.array([getattr(s, name) for s in states])[kept]
-          for name in ('positions', 'velocities', 'efforts')))
-    steps = np.diff(t[kept])
+    t = t[kept]
+    q, dq, tau = (np.array([getattr(s, name) for s in states])[kept]
+                  for name in ('positions', 'velocities', 'efforts'))
+    sampled = _sampled_at([s for s, k in zip(states, kept) if k], instants)
+    steps = np.diff(t)
     print(f'ground from the last 8 s ({kept.sum()} joint states, SYNC interval '
-          f'{1e3 * steps.mean():.1f} ms, jitter {1e3 * steps.std():.2f} ms): C_T {found.c_t:.4g}, '
-          f'C_N {found.c_n:.4g} 1/s (true 1, 10), R^2 {found.r_squared:.4f}, residual '
-          f'{found.rms_residual:.4g} N*m')
+          f'{1e3 * steps.mean():.1f} ms, jitter {1e3 * steps.std():.2f} ms):')
+    if np.isfinite(sampled).all():
+        true_steps = np.diff(sampled)
+        from_data = np.diff(terrain.sample_instants(t, q, dq))
+        print(f'  the intervals the means cover (the emulator\'s sample instants) against '
+              f'the stamps\': {1e3 * np.sqrt(np.mean((steps - true_steps) ** 2)):.3f} ms RMS, '
+              f'against terrain.sample_instants\': '
+              f'{1e6 * np.sqrt(np.mean((from_data - true_steps) ** 2)):.1f} us RMS')
+    runs = [('the estimator', t, {})]
+    if np.isfinite(sampled).all():
+        runs.append(('the estimator on the emulator\'s sample instants', sampled, {}))
+    # The estimator without what issue 13's live chain added: the stamps taken for the
+    # instants, a stamp interval of 1.5x the median a gap, every sample fitted alone and
+    # alike (the stretches between gaps are still placed by the median).
+    runs.append(('without sample instants, gap rule, fit intervals, weights', t, {
+        'sample_instants': lambda t, q, dq: np.asarray(t, dtype=float), 'GAP_FACTOR': 1.5,
+        'FIT_INTERVAL_S': 0.0, 'WEIGHT_BY_INTERVAL': False}))
+    for name, times, patch in runs:
+        saved = {key: getattr(terrain, key) for key in patch}
+        for key, value in patch.items():
+            setattr(terrain, key, value)
+        try:
+            found = terrain.estimate_viscous_friction(model, times, q, dq, tau)
+        finally:
+            for key, value in saved.items():
+                setattr(terrain, key, value)
+        print(f'  {name}: C_T {found.c_t:.4g}, C_N {found.c_n:.4g} 1/s (true 1, 10), '
+              f'R^2 {found.r_squared:.4f}, residual {found.rms_residual:.4g} N*m')
 
 
 if __name__ == '__main__':
