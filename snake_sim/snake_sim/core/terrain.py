@@ -96,6 +96,13 @@ MIN_STAMP_SIGMA_S = 1e-7
 # Through the bridge, sample by sample, the few means after a late cycle carried most
 # of the misfit (probe_hil_power --estimate prints the fit without them).
 FIT_INTERVAL_S = 0.1
+# Where the samples are this many times further apart than the window's median, they
+# do not resolve the motion (a starved host: through the bridge with two busy processes
+# the control loop ran at ~20 Hz for 1.8 s, each setpoint a jerk): the fit leaves out
+# the intervals that hold such a stretch and those starting within
+# UNRESOLVED_SETTLE_S (s) after it, while the model's base settles back.
+UNRESOLVED_FACTOR = 3.0
+UNRESOLVED_SETTLE_S = 0.3
 WEIGHT_BY_INTERVAL = True
 
 
@@ -362,6 +369,23 @@ def _fit_intervals(t: np.ndarray, fitted: np.ndarray, length_s: float) -> np.nda
     return np.asarray(bounds)
 
 
+def _resolved(t: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """Which fit intervals (between ``bounds``, indices into ``t``) the fit keeps: none
+    that holds a sample interval of more than UNRESOLVED_FACTOR times the median, nor
+    one that starts within UNRESOLVED_SETTLE_S after such an interval."""
+    steps = np.diff(t)
+    wide = steps > UNRESOLVED_FACTOR * np.median(steps)
+    crossed = np.concatenate([[0], np.cumsum(wide)])
+    keep = crossed[bounds[1:]] == crossed[bounds[:-1]]
+    ends = t[1:][wide]
+    if len(ends):
+        starts = t[bounds[:-1]]
+        last = np.searchsorted(ends, starts, side='right') - 1
+        since = np.where(last >= 0, starts - ends[np.maximum(last, 0)], np.inf)
+        keep &= since >= UNRESOLVED_SETTLE_S
+    return keep
+
+
 def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_inertia,
                        step_s) -> FrictionEstimate:
     """The least-squares fit of the (tangential, normal) coefficients of ``kind``."""
@@ -378,15 +402,18 @@ def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_ine
         raise ValueError(f'{int(fitted.sum())} samples after the {burn_in_s:g} s burn-in, '
                          f'need {MIN_SAMPLES}: a longer window')
     bounds = _fit_intervals(t, np.flatnonzero(fitted), FIT_INTERVAL_S)
-    if len(bounds) - 1 < MIN_SAMPLES:
-        raise ValueError(f'{len(bounds) - 1} fit intervals of {FIT_INTERVAL_S:g} s after the '
-                         f'{burn_in_s:g} s burn-in, need {MIN_SAMPLES}: a longer window')
+    resolved = _resolved(t, bounds)
+    if resolved.sum() < MIN_SAMPLES:
+        raise ValueError(f'{int(resolved.sum())} fit intervals of {FIT_INTERVAL_S:g} s after '
+                         f'the {burn_in_s:g} s burn-in where the samples resolve the motion, '
+                         f'need {MIN_SAMPLES}: a longer window')
     # The measured efforts' mean over each fit interval (each sample's effort is the
     # mean over its own interval, so weighted by its length).
     impulse = np.vstack([np.zeros(tau.shape[1]),
                          np.cumsum(tau[1:] * np.diff(t)[:, None], axis=0)])
     lengths = np.diff(t[bounds])
-    measured = np.diff(impulse[bounds], axis=0) / lengths[:, None]
+    measured = (np.diff(impulse[bounds], axis=0) / lengths[:, None])[resolved]
+    lengths = lengths[resolved]
     # Each interval's residual counts by its length (relative to the median): the torque
     # swings with what the samples do not resolve (the servo's response to each new
     # setpoint), and a mean over a short interval carries more of that swing.
@@ -404,7 +431,7 @@ def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_ine
         integral = integrate.cumulative_trapezoid(torques, step_times, axis=0, initial=0.0)
         ends = np.column_stack([np.interp(t[bounds], step_times, integral[:, j])
                                 for j in range(torques.shape[1])])
-        means = np.diff(ends, axis=0) / lengths[:, None]
+        means = (np.diff(ends, axis=0) / np.diff(t[bounds])[:, None])[resolved]
         return (weights * (means - measured)).ravel()
 
     low, high = np.log(C_BOUNDS)
