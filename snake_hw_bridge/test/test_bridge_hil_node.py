@@ -118,3 +118,41 @@ def test_the_energy_monitor_measures_speed_through_the_can_bridge_on_the_hil_odo
           f'P_in {power_in:.4f} W, the body {truth:.4f} W')
     assert power_in == pytest.approx(truth, rel=0.05)
     assert stack.stop(signal.SIGINT) == 0
+
+
+@pytest.mark.slow
+def test_the_terrain_estimator_finds_the_ground_through_the_can_bridge(launch_node, ros_node):
+    """Issue 13, the terrain chain across processes: bridge_loopback (the bridge and
+    the module emulator with the dynamics body on paper_efficient, C_T 1, C_N 10 1/s),
+    gait_node (the paper's gait at 0.05 m/s) and terrain_estimator (8 s windows every
+    2 s of the bridge's joint states). The estimates whose windows lie after the gait's
+    ramp (the first two are left out) are within 15 % of the ground; the figures are
+    printed. Measured on the 2-core machine, three estimates in each of three runs idle
+    and four with one or two busy processes beside it: C_T 0.965-1.019, C_N 9.66-10.47
+    1/s, R^2 0.979-0.9999 (one run before the fit compared 0.1 s means and left out
+    unresolved stretches: C_T up to +14.6 %, C_N -12.7 %, R^2 0.63)."""
+    from std_msgs.msg import Float64MultiArray
+
+    ground = DESCRIPTION.surface('paper_efficient')
+    estimates = ros_node.collect(Float64MultiArray, interface.TERRAIN_FRICTION_TOPIC)
+    stack = launch_node('snake_hw_bridge', 'bridge_loopback', params={
+        'body_model': 'dynamics', 'surface': 'paper_efficient',
+        'feedback_timeout_cycles': 200, 'status_timeout_s': 5.0, 'watchdog_timeout_s': 2.0})
+    stack.wait_for_output(r'module 9 \(head\) reporting', 30.0)
+    launch_node('snake_gait', 'gait_node', params={**GAIT, 'horizon_s': 0.5,
+                                                    'horizon_points': 26})
+    estimator = launch_node('snake_sim', 'terrain_estimator',
+                            params={'window_s': 8.0, 'period_s': 2.0})
+    kept = 3
+    assert ros_node.spin_until(lambda: len(estimates) >= 2 + kept, 150.0), \
+        ([list(e.data) for e in estimates], estimator.output(), stack.output())
+    columns = estimates[0].layout.dim[0].label.split(',')
+    assert tuple(columns) == interface.TERRAIN_FRICTION_LAYOUT
+    found = [dict(zip(columns, e.data)) for e in estimates[2:2 + kept]]
+    for f in found:
+        print(f"through the CAN bridge: C_T {f['c_t']:.4f}, C_N {f['c_n']:.4f} 1/s (true "
+              f"{ground.c_t:g}, {ground.c_n:g}), R^2 {f['r_squared']:.4f}")
+    for f in found:
+        assert f['c_t'] == pytest.approx(ground.c_t, rel=0.15), found
+        assert f['c_n'] == pytest.approx(ground.c_n, rel=0.15), found
+    assert stack.stop(signal.SIGINT) == 0
