@@ -53,11 +53,9 @@ PHYSICS_RATE_RANGE_HZ = (100.0, 5000.0)          # Hz; above, one core cannot ke
 # A SYNC's FEEDBACK is the body's at the SYNC's bus time stamp, back-dated from the
 # handling time by at most this (s): beyond, the stamp is taken for a clock mismatch.
 # The timer ticks advance the body only to this long before their time, so a SYNC
-# handled late (a stalled Notifier thread: 20-90 ms seen on the 2-core machine with a
-# busy process beside it) finds its instant not yet stepped past. With 20 ms, a burst
-# of SYNCs handled together after a stall was sampled at instants 1 ms apart while
-# they went out 14 ms apart, the ticks had stepped the body past their instants,
-# and the friction estimator's fits through the bridge scattered (R^2 0.61-0.97).
+# handled late (a stalled Notifier thread on a loaded host) finds its instant not yet
+# stepped past. With 20 ms, a burst of SYNCs handled together after a stall was
+# sampled at instants ~1 ms apart while they had gone out a control period apart.
 MAX_SAMPLE_BACKDATE_S = 0.25
 # Answer latency: SYNC received (its bus time stamp) -> FEEDBACK sent, over the last
 # LATENCY_WINDOW SYNCs. Real firmware answers within a fraction of a millisecond; the

@@ -97,8 +97,9 @@ MIN_STAMP_SIGMA_S = 1e-7
 # of the misfit (probe_hil_power --estimate prints the fit without them).
 FIT_INTERVAL_S = 0.1
 # Where the samples are this many times further apart than the window's median, they
-# do not resolve the motion (a starved host: through the bridge with two busy processes
-# the control loop ran at ~20 Hz for 1.8 s, each setpoint a jerk): the fit leaves out
+# do not resolve the motion (a starved host: through bridge_loopback with two busy
+# processes beside it the control loop fell to tens of Hz for seconds, each setpoint a
+# jerk, and such windows were 20 % off): the fit leaves out
 # the intervals that hold such a stretch and those starting within
 # UNRESOLVED_SETTLE_S (s) after it, while the model's base settles back.
 UNRESOLVED_FACTOR = 3.0
@@ -124,10 +125,9 @@ def sample_instants(t, q, dq) -> np.ndarray:
     of two halves): the stamps keep the long run, the data the intervals.
 
     Why: through the CAN bridge the stamp is the host's control cycle start, and the SYNC
-    (the instant the modules sample) goes out later, by 1.4 ms on average, scattered by
-    as much and up to 70 ms on a loaded machine; the intervals the means cover then
-    differ from the stamps' by ~1 ms RMS, from the data's by ~10 us
-    (``benchmarks/probe_hil_power.py --estimate`` prints both)."""
+    (the instant the modules sample) goes out later, after the cycle's other work; the
+    intervals the means cover then differ from the stamps' by 0.30-3.67 ms RMS, from
+    these by 12-36 us (``benchmarks/probe_hil_power.py --estimate`` prints both)."""
     t, q, dq = (np.asarray(a, dtype=float) for a in (t, q, dq))
     steps = np.diff(t)
     if not len(steps):
