@@ -427,7 +427,7 @@ def _estimate_friction(model, t, q, dq, tau, kind, initial, burn_in_s, rotor_ine
         tangential, normal = np.exp(log_c)
         torques = predicted_joint_torques(model, _ground(kind, float(tangential), float(normal)),
                                           motion, rotor_inertia)
-        # the model's torque averaged over each sample's interval, as the efforts are
+        # the model's torque averaged over each fit interval, as the efforts are
         integral = integrate.cumulative_trapezoid(torques, step_times, axis=0, initial=0.0)
         ends = np.column_stack([np.interp(t[bounds], step_times, integral[:, j])
                                 for j in range(torques.shape[1])])
