@@ -20,10 +20,11 @@ paper_efficient's 1, 10 1/s; how far the stamps' intervals and those of
 emulator sampled its body at, read off ``EmulatorCore._on_sync``); the fit on those
 instants (what stamps at the SYNC's send would give); and the fit without what issue
 13's live chain added (the stamps for instants, gaps at 1.5x, sample by sample,
-unweighted, unresolved stretches kept). Measured on the 2-core machine, five runs, two
-with ``--load 1``: stamps 0.30-3.67 ms RMS off, sample_instants 12-36 us; C_T
-0.951-1.005, C_N 10.01-10.11, R^2 0.994-0.9999; without: C_T 0.001-1.12, C_N
-0.001-11.4, R^2 -18.9-0.41; the body 25.005-25.014 s of physics in 25.006-25.015 s.
+unweighted, unresolved stretches kept). Measured on the 2-core machine, three runs, two
+with ``--load 1``: stamps 0.27-3.78 ms RMS off, sample_instants 10-34 us; C_T
+0.991-1.004, C_N 9.35-10.08, R^2 0.996-1.000; without: C_T 0.001-0.98, C_N 0.96-10.1,
+R^2 -17.8-0.92; the body 25.012-25.026 s of physics in 25.010-25.013 s; work rule
+1.000 idle, 1.010-1.019 loaded.
 
 Usage: ``python benchmarks/probe_hil_power.py [--seconds S] [--periods N] [--load N]
 [--estimate]``.
@@ -176,7 +177,7 @@ def _estimate(description, states, instants) -> None:
         runs.append(('the estimator on the emulator\'s sample instants', sampled, {}))
     # The estimator without what issue 13's live chain added: the stamps taken for the
     # instants, a stamp interval of 1.5x the median a gap, every sample fitted alone and
-    # alike, unresolved stretches too (those between gaps are still placed by the median).
+    # alike, unresolved stretches too.
     runs.append(('without sample instants, gap rule, fit intervals, weights', t, {
         'sample_instants': lambda t, q, dq: np.asarray(t, dtype=float), 'GAP_FACTOR': 1.5,
         'FIT_INTERVAL_S': 0.0, 'WEIGHT_BY_INTERVAL': False, 'UNRESOLVED_FACTOR': np.inf}))

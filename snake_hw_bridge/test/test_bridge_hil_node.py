@@ -127,9 +127,9 @@ def test_the_terrain_estimator_finds_the_ground_through_the_can_bridge(launch_no
     gait_node (the paper's gait at 0.05 m/s) and terrain_estimator (8 s windows every
     2 s of the bridge's joint states). The estimates whose windows lie after the gait's
     ramp (the first two are left out) are within 15 % of the ground; the figures are
-    printed. Measured on the 2-core machine, three estimates in each of three runs idle
-    and four with one or two busy processes beside it: C_T 0.965-1.019, C_N 9.66-10.47
-    1/s, R^2 0.979-0.9999 (one run before the fit compared 0.1 s means and left out
+    printed. Measured on the 2-core machine, three estimates in each of three runs, one
+    with a busy process beside it: C_T 0.959-1.001, C_N 9.81-10.38 1/s, R^2
+    0.980-0.9996 (one run before the fit compared 0.1 s means and left out
     unresolved stretches: C_T up to +14.6 %, C_N -12.7 %, R^2 0.63)."""
     from std_msgs.msg import Float64MultiArray
 

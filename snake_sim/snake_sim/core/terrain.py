@@ -126,8 +126,8 @@ def sample_instants(t, q, dq) -> np.ndarray:
 
     Why: through the CAN bridge the stamp is the host's control cycle start, and the SYNC
     (the instant the modules sample) goes out later, after the cycle's other work; the
-    intervals the means cover then differ from the stamps' by 0.30-3.67 ms RMS, from
-    these by 12-36 us (``benchmarks/probe_hil_power.py --estimate`` prints both)."""
+    intervals the means cover then differ from the stamps' by 0.27-3.78 ms RMS, from
+    these by 10-34 us (``benchmarks/probe_hil_power.py --estimate`` prints both)."""
     t, q, dq = (np.asarray(a, dtype=float) for a in (t, q, dq))
     steps = np.diff(t)
     if not len(steps):
@@ -163,8 +163,7 @@ def positions_from_interval_means(t, q, dq) -> np.ndarray:
     """rad (T, n): the joint positions at the instants ``t`` as the integral of the
     interval-mean velocities (each sample's dq is the mean over the interval since the
     one before, so dq_k (t_k - t_(k-1)) is that interval's displacement), placed by the
-    measured positions (the median offset per stretch between gaps: a sample whose
-    stamp is tens of ms off does not move its stretch).
+    measured positions (the mean offset per stretch between gaps).
 
     Why: positions cross the bus quantized (FEEDBACK POSITION: 1e-4 rad), and twice
     differentiated at 200 Hz that is ~3 rad/s^2 of noise in the accelerations, which
@@ -177,7 +176,7 @@ def positions_from_interval_means(t, q, dq) -> np.ndarray:
     for part in np.split(np.arange(len(t)), _gaps(steps)):
         travelled = np.vstack([np.zeros(q.shape[1]),
                                np.cumsum(dq[part[1:]] * steps[part[1:] - 1][:, None], axis=0)])
-        out[part] = travelled + np.median(q[part] - travelled, axis=0)
+        out[part] = travelled + (q[part] - travelled).mean(axis=0)
     return out
 
 
