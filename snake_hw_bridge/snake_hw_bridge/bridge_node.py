@@ -64,7 +64,8 @@ class BridgeNode(CoreNode):
         self.description = load_description()
         specs, values, self.config = parameters.declare_with_bus(
             self, self.description, 'can0', BRIDGE_PARAMETERS)
-        self.core = BridgeCore.open(self.config, self.description, settings_from(values))
+        self.core = BridgeCore.open(self.config, self.description, settings_from(values),
+                                    clock=self.now_s)
         parameters.on_change(self, specs, settings_from, self._apply_parameters)
 
         self._joint_states_pub = self.create_publisher(

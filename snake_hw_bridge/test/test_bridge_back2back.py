@@ -354,10 +354,12 @@ class BridgeBackToBack:
         states = states[1:]
         stamps = np.array([s.stamp_s for s in states])
         assert len(stamps) >= 90, len(stamps)
-        # one joint state per SYNC, none skipped, stamped with the cycle that sent it
+        # one joint state per SYNC, none skipped, stamped with when its SYNC went out:
+        # after its cycle's start (the cycle's work before it), before the next cycle's
         cycles = np.array(rig.cycle_times)
-        first = int(np.searchsorted(cycles, stamps[0]))
-        np.testing.assert_array_equal(stamps, cycles[first:first + len(stamps)])
+        in_cycle = np.searchsorted(cycles, stamps, side='right') - 1
+        np.testing.assert_array_equal(np.diff(in_cycle), 1)
+        assert np.all(stamps > cycles[in_cycle]), (stamps - cycles[in_cycle]).min()
         joint_work, _ = interval_work(stamps, np.array([s.positions for s in states]),
                                       np.array([s.efforts for s in states]),
                                       stamps[0], stamps[-1])

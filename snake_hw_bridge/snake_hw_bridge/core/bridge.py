@@ -146,10 +146,12 @@ class PythonCanIO(BridgeIO):
         self.bus.shutdown()
 
 
-def carry_out(machine: BridgeMachine, event, now_s: float, io: BridgeIO):
+def carry_out(machine: BridgeMachine, event, now_s: float, io: BridgeIO,
+              clock: Callable[[], float] | None = None):
     """The machine's reaction to ``event`` at ``now_s`` (s), carried out through ``io``;
-    returns the event's reply. Each frame's fate goes back to the machine at once, and
-    what it answers goes out next (the cycle's next setpoint, then its SYNC)."""
+    returns the event's reply. Each frame's fate goes back to the machine at once, at
+    ``clock()`` (s, when it went out; ``now_s`` if None), and what it answers goes out
+    next (the cycle's next setpoint, then its SYNC)."""
     reaction = machine.handle(event, now_s)
     outputs = collections.deque(reaction.outputs)
     while outputs:
@@ -158,8 +160,10 @@ def carry_out(machine: BridgeMachine, event, now_s: float, io: BridgeIO):
             io.set_heartbeat(output.frame)
             continue
         sent = io.send(output.frame)
-        outputs.extendleft(reversed(machine.handle(FrameSent(output, sent), now_s).outputs))
+        sent_s = now_s if clock is None else clock()
+        outputs.extendleft(reversed(machine.handle(FrameSent(output, sent), sent_s).outputs))
     return reaction.reply
+
 
 
 @dataclasses.dataclass(frozen=True)
@@ -184,11 +188,17 @@ class BridgeCore(ClosedOnExit):
 
     bus: any python-can bus; the core owns it from here on (``close`` shuts it down).
     description: the robot (joint names, limits, node ids). Times are s, node clock.
+    clock: () -> s, that clock (the node's), read when each frame goes out: a SYNC goes
+    out after its cycle's other work (frames read, the watchdogs, the setpoints: 1.4-2.5
+    ms on average through the loopback, tens of ms in a stall) and the modules sample
+    when it arrives, so its joint state is stamped with that time, not the cycle's
+    start. None (times driven by hand): the ``now_s`` the caller gives.
     """
 
     def __init__(self, bus: can.BusABC, description, settings: BridgeSettings | None = None,
-                 config: BusConfig | None = None):
+                 config: BusConfig | None = None, clock: Callable[[], float] | None = None):
         self.config = config
+        self.clock = clock
         self.machine = BridgeMachine(description, settings)
         self.io = PythonCanIO(bus, self.machine.health, self.machine.heartbeat_frame(),
                               self.machine.settings.rx_queue_size)
@@ -197,9 +207,10 @@ class BridgeCore(ClosedOnExit):
         self.intake = TrajectoryIntake(self._prepare)
 
     @classmethod
-    def open(cls, config: BusConfig, description, settings: BridgeSettings | None = None):
+    def open(cls, config: BusConfig, description, settings: BridgeSettings | None = None,
+             clock: Callable[[], float] | None = None):
         """Open the bus of ``config`` and build the core on it."""
-        return cls(open_bus(config), description, settings, config)
+        return cls(open_bus(config), description, settings, config, clock)
 
     # What callers read of the machine (diagnostics, tests, the node).
     state = _machine_attribute('state')
@@ -286,7 +297,7 @@ class BridgeCore(ClosedOnExit):
 
     # -- the control cycle ------------------------------------------------------------------
     def step(self, now_s: float) -> bool:
-        """One control cycle at ``now_s`` (s); True if new feedback arrived."""
+        """One control cycle starting at ``now_s`` (s); True if new feedback arrived."""
         for job, result in self.intake.take():
             self._run(TrajectoryRefused(result) if isinstance(result, TrajectoryRejected)
                       else TrajectoryReady(result, job.received_s), now_s)
@@ -298,7 +309,7 @@ class BridgeCore(ClosedOnExit):
         return new_feedback
 
     def _run(self, event, now_s: float):
-        return carry_out(self.machine, event, now_s, self.io)
+        return carry_out(self.machine, event, now_s, self.io, self.clock)
 
     # -- outputs ----------------------------------------------------------------------------
     def joint_state(self) -> JointStateSample:

@@ -137,7 +137,8 @@ class HeartbeatChange:
 
 @dataclasses.dataclass(frozen=True)
 class FrameSent:
-    """Whether a :class:`Transmission` went out (the bus refused it if not)."""
+    """Whether a :class:`Transmission` went out (the bus refused it if not); its
+    ``now_s`` is when (a SYNC's joint state is stamped with it)."""
     transmission: Transmission
     sent: bool
 
@@ -156,6 +157,7 @@ class _CycleSetpoints:
     positions: np.ndarray
     velocities: np.ndarray
     frames: collections.deque
+    sampled_s: float          # s, the cycle's time the trajectory was sampled at
 
 
 class BridgeMachine:
@@ -333,7 +335,8 @@ class BridgeMachine:
         dt = step_dt(now_s - self._setpoint_s, self.settings.period_s)
         q, dq, clamped = self.limiter.apply(q, dq, self._setpoint_q, dt)
         self.counts['setpoint_clamps'] += clamped
-        self._cycle = _CycleSetpoints(q, dq, collections.deque(self.protocol.setpoint_frames(q, dq)))
+        self._cycle = _CycleSetpoints(q, dq, collections.deque(self.protocol.setpoint_frames(q, dq)),
+                                      now_s)
         self._on_setpoint_sent(True, now_s)
 
     def _send_sync(self) -> None:
@@ -369,7 +372,7 @@ class BridgeMachine:
             self._cycle = cycle
             self._send(cycle.frames.popleft(), Delivery.SETPOINT)
         else:
-            self._setpoint_q, self._setpoint_s = cycle.positions, now_s
+            self._setpoint_q, self._setpoint_s = cycle.positions, cycle.sampled_s
             self.last_setpoints = (cycle.positions, cycle.velocities)
             self._send_sync()
 

@@ -42,7 +42,9 @@ class LoopbackRig(ClosedOnExit):
         self.monitor_bus = open_bus(config)
         self.monitor = can.BufferedReader()
         self._monitor_notifier = can.Notifier(self.monitor_bus, [self.monitor], timeout=0.05)
-        self.bridge = BridgeCore.open(config, description, settings)
+        # The emulator's clock (a test's SimulatedClock) or the wall's, as cycle() runs.
+        self.bridge = BridgeCore.open(config, description, settings,
+                                      clock=emulator_options.get('clock', time.monotonic))
         self.period_s = self.bridge.settings.period_s
         self.cycle_times: list[float] = []     # s, the now_s of every cycle run
         self._monitor_sync = -1                # SYNC_COUNTER of the last SYNC monitored

@@ -124,10 +124,12 @@ def sample_instants(t, q, dq) -> np.ndarray:
     Their sum is tied to the stamps by a robust line (offset and rate from the medians
     of two halves): the stamps keep the long run, the data the intervals.
 
-    Why: through the CAN bridge the stamp is the host's control cycle start, and the SYNC
-    (the instant the modules sample) goes out later, after the cycle's other work; the
-    intervals the means cover then differ from the stamps' by 0.27-3.78 ms RMS, from
-    these by 10-34 us (``benchmarks/probe_hil_power.py --estimate`` prints both)."""
+    Why: the bridge stamped joint states with its control cycle's start until stop 17,
+    and the SYNC (the instant the modules sample) goes out later, after the cycle's
+    other work; the intervals the means cover then differed from the stamps' by
+    0.27-3.78 ms RMS, from these by 10-34 us. The bridge now stamps the SYNC's send
+    (0.008-0.015 ms RMS); bags recorded before, and other sources, still need this
+    (``benchmarks/probe_hil_power.py --estimate`` prints both)."""
     t, q, dq = (np.asarray(a, dtype=float) for a in (t, q, dq))
     steps = np.diff(t)
     if not len(steps):
