@@ -50,6 +50,7 @@ from .canbus import (
     BusConfig,
     BusHealth,
     ClosedOnExit,
+    counted_send,
     open_bus,
     start_periodic,
 )
@@ -77,12 +78,7 @@ class BridgeIO(ClosedOnExit):
 
     def send(self, frame: can.Message) -> bool:
         """Put ``frame`` on the bus now, or count why not (False)."""
-        try:
-            self._send_frame(frame)
-            return True
-        except SEND_ERRORS as exc:
-            self.health.on_send_error(exc)
-            return False
+        return counted_send(lambda: self._send_frame(frame), self.health)
 
     def receive(self) -> list[can.Message]:
         """The frames read since the last call, oldest first, without blocking."""
@@ -189,8 +185,8 @@ class BridgeCore(ClosedOnExit):
     bus: any python-can bus; the core owns it from here on (``close`` shuts it down).
     description: the robot (joint names, limits, node ids). Times are s, node clock.
     clock: () -> s, that clock (the node's), read when each frame goes out: a SYNC goes
-    out after its cycle's other work (frames read, the watchdogs, the setpoints: 1.4-2.5
-    ms on average through the loopback, tens of ms in a stall) and the modules sample
+    out after its cycle's other work (frames read, the watchdogs, the setpoints; longer in a
+    stall) and the modules sample
     when it arrives, so its joint state is stamped with that time, not the cycle's
     start. None (times driven by hand): the ``now_s`` the caller gives.
     """

@@ -196,8 +196,14 @@ def send_without_blocking(bus: can.BusABC, msg: can.Message, health: BusHealth) 
 
     Also catches what python-can's socketcan backend raises for a socket closed
     under it (SEND_ERRORS)."""
+    return counted_send(lambda: bus.send(msg, timeout=0.0), health)
+
+
+def counted_send(send, health: BusHealth) -> bool:
+    """``send()`` (a send that raises on failure); False with the failure counted in
+    ``health`` if it raised one of SEND_ERRORS."""
     try:
-        bus.send(msg, timeout=0.0)
+        send()
         return True
     except SEND_ERRORS as exc:
         health.on_send_error(exc)
