@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import cantools
+import numpy as np
 import pytest
 
 from snake_hw_bridge.core import protocol
@@ -57,6 +58,23 @@ def test_exit_status_environment_cwd_and_both_streams_pass_through(tmp_path):
     # The guest wrote through the read-write share: the host sees it after the run.
     assert (workdir / 'sub' / 'probe.txt').read_text() == value
     assert (workdir / 'from_guest.txt').read_text() == 'written\n'
+
+
+def test_the_guest_runs_numpy_when_the_host_tunes_openblas_for_its_own_cpu():
+    """A host that exports OpenBLAS's tuning for its processor (OPENBLAS_CORETYPE=Haswell
+    on some machines of this kind) must not hand it to the guest, whose CPU has no AVX2
+    or FMA: there OpenBLAS's Haswell kernels die with SIGILL (exit 132)."""
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, 'OPENBLAS_CORETYPE': 'Haswell', 'OPENBLAS_L2_SIZE': '512'}
+    script = ('import os, numpy as np; a = np.random.default_rng(1).random((200, 200)); '
+              'print(repr(os.environ.get("OPENBLAS_CORETYPE")), float((a @ a).trace()))')
+    result = vm_run(sys.executable, '-c', script, cwd=root, env=env,
+                    options=['--workdir', str(root), '--cached', '.venv', '--timeout', '200'])
+    assert result.returncode == 0, result.stdout + result.stderr
+    tuning, trace = result.stdout.split()
+    rng = np.random.default_rng(1).random((200, 200))
+    assert tuning == 'None'
+    assert float(trace) == pytest.approx(float((rng @ rng).trace()), rel=1e-12)
 
 
 def test_the_host_root_is_read_only_in_the_guest(tmp_path):

@@ -17,7 +17,8 @@ initramfs built here from static busybox.  Inside the guest:
   share at the same path, so results written there reach the host;
 * ``lo`` and ``vcan0`` are up, there is no other network device (``-nic none``);
 * CMD runs with the caller's environment (plus ``SNAKE_VCAN_GUEST=1`` and
-  loopback-only ROS discovery defaults) and the caller's working directory.
+  loopback-only ROS discovery defaults, less the host's CPU tuning of OpenBLAS,
+  ``HOST_CPU_TUNING``) and the caller's working directory.
 
 Exit status: CMD's own, 124 when S seconds pass (the guest kills CMD's process
 group; the host kills QEMU if the guest does not finish shortly after), 125
@@ -279,8 +280,15 @@ def command_script(argv: list[str], cwd: str, env: dict[str, str]) -> str:
     return '\n'.join(lines) + '\n'
 
 
+# Variables that tune libraries for the host's processor. The guest's CPU is another
+# (GUEST_CPU: no AVX2, no FMA), so OpenBLAS told it runs on e.g. a Haswell picks kernels
+# the guest cannot execute and every NumPy import dies with SIGILL; unset, OpenBLAS
+# detects the guest's CPU itself.
+HOST_CPU_TUNING = ('OPENBLAS_CORETYPE', 'OPENBLAS_L2_SIZE')
+
+
 def guest_environment(env: dict[str, str]) -> dict[str, str]:
-    guest = dict(env)
+    guest = {name: value for name, value in env.items() if name not in HOST_CPU_TUNING}
     guest.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     guest.setdefault('ROS_DOMAIN_ID', '0')
     guest['SNAKE_VCAN_GUEST'] = '1'
