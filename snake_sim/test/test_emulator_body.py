@@ -34,10 +34,6 @@ PHYSICS_RATE_HZ = 1000.0
 DT = 1.0 / PHYSICS_RATE_HZ
 # Feedback frames round to the DBC's resolution (rad, rad/s, N*m): half a step.
 FEEDBACK_RESOLUTION = {'POSITION': 1e-4, 'VELOCITY': 1e-3, 'TORQUE': 1e-3}
-# Lock step: a deadline for the emulator to apply one SYNC; the firmware watchdog
-# is lengthened because the simulated clock runs faster than the heartbeat thread.
-APPLY_TIMEOUT_S = 2.0
-LOCKSTEP_WATCHDOG_S = 5.0
 PATIENT_WATCHDOG_S = 1.0
 PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
 # One trajectory for the whole run (the gait node would stream): no command timeout.
@@ -86,16 +82,14 @@ class Lockstep:
 
     def cycle(self) -> None:
         self.clock.now += self.rig.period_s
-        self.rig.cycle(self.clock.now)
-        assert wait_until(lambda: self.rig.emulator.last_sync == self.rig.bridge.last_sync,
-                          APPLY_TIMEOUT_S), 'the emulator did not apply the SYNC'
+        self.rig.cycle(self.clock.now)    # lock step: the emulator has answered
+        assert self.rig.emulator.last_sync == self.rig.bridge.last_sync
 
 
 @pytest.fixture
 def lockstep():
     clock = SimulatedClock()
-    rig = LoopbackRig(virtual_config(), DESCRIPTION, STREAMED, clock=clock, body=dynamics_body(),
-                      watchdog_timeout_s=LOCKSTEP_WATCHDOG_S)
+    rig = LoopbackRig(virtual_config(), DESCRIPTION, STREAMED, clock=clock, body=dynamics_body())
     yield Lockstep(rig, clock)
     rig.close()
 
@@ -175,13 +169,12 @@ def test_paper_gait_through_the_bridge_moves_the_modules_as_the_simulated_snake(
         lockstep.cycle()
     rig.bridge.set_trajectory(DESCRIPTION.joint_names, *paper_gait(3.0), lockstep.clock.now,
                               lockstep.clock.now)
-    assert wait_until(lambda: all(s is proto.ModuleState.ENABLED
-                                  for s in rig.emulator.states.values()))
     rig.monitored()
     steps_before = body.steps
     cycles = 500                 # 2.5 s: the ramp and 0.95 gait periods (omega 3 rad/s)
     for _ in range(cycles):
-        lockstep.cycle()
+        lockstep.cycle()          # the first takes the ENABLE before its setpoints
+    assert all(s is proto.ModuleState.ENABLED for s in rig.emulator.states.values())
     syncs = bus_record(monitored_with_answers(rig))
     assert len(syncs) == cycles and all(len(f) == N_JOINTS for _, f in syncs)
     steps_per_cycle = round(rig.period_s / DT)
@@ -265,7 +258,8 @@ def test_firmware_watchdog_stops_the_dynamics_body_in_time_and_it_holds_its_pose
 @pytest.fixture
 def emulator():
     clock = SimulatedClock()
-    core = EmulatorCore.open(virtual_config(), DESCRIPTION, clock=clock, body=dynamics_body())
+    core = EmulatorCore.open(virtual_config(), DESCRIPTION, clock=clock, body=dynamics_body(),
+                             threaded=False)
     yield core, clock
     core.close()
 
@@ -315,7 +309,7 @@ def feedback_of_synced_gait(gait, period_s: float, cycles: int, late_s: float,
     (C, n_joints) from the FEEDBACK frames as the bridge decodes them)."""
     clock = SimulatedClock()
     core = EmulatorCore.open(virtual_config(), DESCRIPTION, clock=clock, wall_clock=clock,
-                             body=dynamics_body())
+                             body=dynamics_body(), threaded=False)
     sent = []
     core._send = sent.append
     p = core.protocol

@@ -192,21 +192,23 @@ class BridgeCore(ClosedOnExit):
     """
 
     def __init__(self, bus: can.BusABC, description, settings: BridgeSettings | None = None,
-                 config: BusConfig | None = None, clock: Callable[[], float] | None = None):
+                 config: BusConfig | None = None, clock: Callable[[], float] | None = None,
+                 io: Callable[..., BridgeIO] = PythonCanIO):
         self.config = config
         self.clock = clock
         self.machine = BridgeMachine(description, settings)
-        self.io = PythonCanIO(bus, self.machine.health, self.machine.heartbeat_frame(),
-                              self.machine.settings.rx_queue_size)
+        self.io = io(bus, self.machine.health, self.machine.heartbeat_frame(),
+                     self.machine.settings.rx_queue_size)
         self._diagnostics = BridgeDiagnostics()
         self._closed = False
         self.intake = TrajectoryIntake(self._prepare)
 
     @classmethod
     def open(cls, config: BusConfig, description, settings: BridgeSettings | None = None,
-             clock: Callable[[], float] | None = None):
-        """Open the bus of ``config`` and build the core on it."""
-        return cls(open_bus(config), description, settings, config, clock)
+             clock: Callable[[], float] | None = None, io: Callable[..., BridgeIO] = PythonCanIO):
+        """Open the bus of ``config`` and build the core on it; ``io(bus, health, heartbeat
+        frame, rx queue size)`` makes its BridgeIO (default :class:`PythonCanIO`)."""
+        return cls(open_bus(config), description, settings, config, clock, io)
 
     # What callers read of the machine (diagnostics, tests, the node).
     state = _machine_attribute('state')

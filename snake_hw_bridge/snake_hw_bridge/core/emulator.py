@@ -151,13 +151,16 @@ class EmulatorCore(ClosedOnExit):
     proto.STATUS_PERIOD_S); only a slow test machine lengthens it, to save CPU.
     body: the joints (a JointBody, see :func:`make_body`); default a ServoBank
     with ``servo`` (default from the description). Kept as ``servos``.
+    threaded: frames are handled on a Notifier thread as they arrive (the default, as
+    firmware answers); False: only when :meth:`handle_received` is called (lock step).
     """
 
     def __init__(self, bus: can.BusABC, description, faults: FaultInjection | None = None,
                  clock=time.monotonic, servo: ServoParams | None = None,
                  watchdog_timeout_s: float = proto.FIRMWARE_WATCHDOG_TIMEOUT_S,
                  body: JointBody | None = None,
-                 status_period_s: float = proto.STATUS_PERIOD_S, wall_clock=None):
+                 status_period_s: float = proto.STATUS_PERIOD_S, wall_clock=None,
+                 threaded: bool = True):
         if not (math.isfinite(status_period_s) and status_period_s > 0):
             raise ValueError(f'status_period_s must be > 0 s, got {status_period_s!r}')
         self.bus = bus
@@ -198,7 +201,8 @@ class EmulatorCore(ClosedOnExit):
         self._corruption = itertools.cycle(('truncated', 'out_of_range', 'unused_id'))
         self.last_sync = -1
         self._closed = False
-        self.notifier = can.Notifier(bus, [_Receiver(self)], timeout=0.05)
+        # threaded=False (lock step): no thread reads the bus; handle_received() does.
+        self.notifier = can.Notifier(bus, [_Receiver(self)], timeout=0.05) if threaded else None
 
     @classmethod
     def open(cls, config: BusConfig, description, faults: FaultInjection | None = None,
@@ -227,6 +231,15 @@ class EmulatorCore(ClosedOnExit):
             self._apply_faults()
 
     # -- frames from the host (Notifier thread) -----------------------------------------
+    def handle_received(self) -> int:
+        """Handle every frame waiting on the bus, on this thread (an emulator opened with
+        ``threaded=False``); returns how many."""
+        handled = 0
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            self.on_message(msg)
+            handled += 1
+        return handled
+
     def on_message(self, msg: can.Message) -> None:
         if msg.is_error_frame:
             return
@@ -450,6 +463,7 @@ class EmulatorCore(ClosedOnExit):
         if self._closed:
             return
         self._closed = True
-        self.notifier.stop()
+        if self.notifier is not None:
+            self.notifier.stop()
         self.bus.shutdown()
 

@@ -3,18 +3,24 @@
 On ``virtual`` all three live in this process; on ``socketcan``/``vcan0`` the
 same rig talks through the kernel. The control loop is paced at the control
 rate like the node's timer; feedback comes back asynchronously, as on a robot.
+
+On a :class:`SimulatedClock` the rig runs in lock step instead: no thread reads a
+bus or sends the heartbeat, and each :meth:`LoopbackRig.cycle` hands every frame
+to its receiver in order (bridge, then emulator, then monitor), so what the bridge
+sees in a cycle is the emulator's answer to the previous one, whatever the load.
 """
 from __future__ import annotations
 
+import functools
 import time
 import uuid
 
 import can
 
-from .bridge import BridgeCore, BridgeSettings
-from .canbus import BusConfig, ClosedOnExit, open_bus
+from .bridge import BridgeCore, BridgeIO, BridgeSettings
+from .canbus import BoundedRxQueue, BusConfig, BusHealth, ClosedOnExit, open_bus
 from .emulator import EmulatorCore, FaultInjection
-from .protocol import SYNC_ID
+from .protocol import HEARTBEAT_PERIOD_S, SYNC_ID
 
 
 class SimulatedClock:
@@ -28,6 +34,45 @@ class SimulatedClock:
         return self.now
 
 
+class LockstepIO(BridgeIO):
+    """BridgeIO on a python-can bus with no thread: frames are read from the bus when
+    the bridge asks for them, and the heartbeat goes out when :meth:`send_heartbeat_due`
+    finds it due on ``clock`` (s), as the periodic task would on the wall clock."""
+
+    def __init__(self, bus: can.BusABC, health: BusHealth, heartbeat: can.Message,
+                 rx_queue_size: int, clock):
+        super().__init__(health)
+        self.bus = bus
+        self.rx = BoundedRxQueue(rx_queue_size)   # the same drop rule as the threaded IO
+        self.notifier = None
+        self._clock = clock
+        self._heartbeat = heartbeat
+        self._heartbeat_s = -float('inf')
+        self._closed = False
+
+    def send_heartbeat_due(self) -> None:
+        now = self._clock()
+        if now - self._heartbeat_s >= HEARTBEAT_PERIOD_S:
+            self._heartbeat_s = now
+            self.send(self._heartbeat)
+
+    def _send_frame(self, frame: can.Message) -> None:
+        self.bus.send(frame, timeout=0.0)
+
+    def _receive_frames(self) -> list[can.Message]:
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            self.rx.on_message_received(msg)
+        return self.rx.drain()
+
+    def _set_heartbeat(self, frame: can.Message) -> None:
+        self._heartbeat = frame
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.bus.shutdown()
+
+
 def virtual_config(bitrate: int = 1_000_000) -> BusConfig:
     """A virtual bus of its own (channel names are process-global)."""
     return BusConfig('virtual', f'snake-loopback-{uuid.uuid4().hex[:12]}', bitrate)
@@ -38,13 +83,18 @@ class LoopbackRig(ClosedOnExit):
                  faults: FaultInjection | None = None, **emulator_options):
         self.config = config
         self.description = description
-        self.emulator = EmulatorCore.open(config, description, faults, **emulator_options)
+        # The emulator's clock (a test's SimulatedClock) or the wall's, as cycle() runs.
+        clock = emulator_options.get('clock', time.monotonic)
+        self.lockstep = isinstance(clock, SimulatedClock)
+        self.emulator = EmulatorCore.open(config, description, faults, threaded=not self.lockstep,
+                                          **emulator_options)
         self.monitor_bus = open_bus(config)
         self.monitor = can.BufferedReader()
-        self._monitor_notifier = can.Notifier(self.monitor_bus, [self.monitor], timeout=0.05)
-        # The emulator's clock (a test's SimulatedClock) or the wall's, as cycle() runs.
-        self.bridge = BridgeCore.open(config, description, settings,
-                                      clock=emulator_options.get('clock', time.monotonic))
+        self._monitor_notifier = None if self.lockstep else can.Notifier(
+            self.monitor_bus, [self.monitor], timeout=0.05)
+        io = functools.partial(LockstepIO, clock=clock) if self.lockstep else None
+        self.bridge = BridgeCore.open(config, description, settings, clock=clock,
+                                      **({'io': io} if io else {}))
         self.period_s = self.bridge.settings.period_s
         self.cycle_times: list[float] = []     # s, the now_s of every cycle run
         self._monitor_sync = -1                # SYNC_COUNTER of the last SYNC monitored
@@ -53,8 +103,15 @@ class LoopbackRig(ClosedOnExit):
         """One bridge control cycle and one emulator tick."""
         now_s = time.monotonic() if now_s is None else now_s
         self.cycle_times.append(now_s)
+        if self.lockstep:
+            self.bridge.io.send_heartbeat_due()
         self.bridge.step(now_s)
+        if self.lockstep:
+            self.emulator.handle_received()
         self.emulator.tick(now_s)
+        if self.lockstep:
+            while (msg := self.monitor_bus.recv(timeout=0.0)) is not None:
+                self.monitor.on_message_received(msg)
 
     def run_until(self, predicate, timeout_s: float) -> bool:
         """Run paced cycles until ``predicate()`` holds (True) or ``timeout_s`` passes."""
@@ -102,6 +159,7 @@ class LoopbackRig(ClosedOnExit):
     def close(self) -> None:
         self.bridge.close()
         self.emulator.close()
-        self._monitor_notifier.stop()
+        if self._monitor_notifier is not None:
+            self._monitor_notifier.stop()
         self.monitor_bus.shutdown()
 

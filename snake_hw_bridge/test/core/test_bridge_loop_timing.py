@@ -34,7 +34,6 @@ N_JOINTS = DESCRIPTION.n_joints
 V_LIMIT = DESCRIPTION.limits.velocity
 SETTINGS = BridgeSettings(control_rate_hz=200.0, feedback_timeout_cycles=100,
                           status_timeout_s=2.0, command_timeout_s=10.0, disable_timeout_s=20.0)
-APPLY_TIMEOUT_S = 2.0
 WAIT_S = 5.0
 
 
@@ -67,9 +66,8 @@ def stepped():
 
     def step(dt: float) -> None:
         clock.now += dt
-        rig.cycle(clock.now)
-        assert wait_until(lambda: rig.emulator.last_sync == rig.bridge.last_sync,
-                          APPLY_TIMEOUT_S), 'the emulator did not apply the SYNC'
+        rig.cycle(clock.now)       # lock step: the emulator has answered when it returns
+        assert rig.emulator.last_sync == rig.bridge.last_sync
     for _ in range(1000):
         step(SETTINGS.period_s)
         if not any(m.stale for m in rig.bridge.modules):
