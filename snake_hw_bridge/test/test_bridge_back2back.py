@@ -326,49 +326,62 @@ class BridgeBackToBack:
         # DBC's FEEDBACK semantics) over the bridge's joint states, one per SYNC,
         # against the emulated servos' own work between the same two SYNCs.
         rig = reporting(make_rig(STREAMING))
-        sampled = []       # (SYNC counter, J): the servos' work when each SYNC was answered
-        on_sync = rig.emulator._on_sync
+        sampled = []       # (s, J): each SYNC's instant (monotonic, the bridge's stamps'
+        on_sync = rig.emulator._on_sync     # clock) and the servos' work when answering it
 
-        def answering(counter, *times):
-            on_sync(counter, *times)
-            sampled.append((counter, rig.emulator.servos.interval_means.work_j))
+        def answering(counter, now, sync_s):
+            on_sync(counter, now, sync_s)
+            sampled.append((sync_s, rig.emulator.servos.interval_means.work_j))
         rig.emulator._on_sync = answering
 
-        def work_at(echo):
-            return next(w for c, w in reversed(sampled) if c == echo)
-        times, q, dq = ramped_gait(duration_s=rig.scaled(3.0))
+        def body_work_at(stamps):
+            """The servos' work (J) at the SYNC each stamp says went out then: looked up by
+            time, as the 8-bit SYNC counter wraps within the window."""
+            instants, works = (np.array(column) for column in zip(*sampled))
+            nearest = np.abs(instants[None, :] - stamps[:, None]).argmin(axis=1)
+            assert np.abs(instants[nearest] - stamps).max() < 0.25 * rig.period_s
+            return works[nearest]
+        window_cycles = 400                # 2 s at 200 Hz, past the 0.5 s ramp
+        times, q, dq = ramped_gait(duration_s=rig.scaled(3.5))
         start = time.monotonic()
         rig.bridge.set_trajectory(NAMES, times, q, dq, start, start)
 
         states = []
 
-        def taken_for_cycles(first):
+        def taken_for_cycles(first, cycles):
             def done():      # taken every cycle, as the node publishes them
                 since = states[-1].stamp_s if states else -math.inf
                 states.extend(rig.bridge.joint_states_since(since))
-                return len(rig.cycle_times) - first >= 100
+                return len(rig.cycle_times) - first >= cycles
             return done
-        assert rig.run_until(taken_for_cycles(len(rig.cycle_times)), WAIT_S)   # past the ramp
+        assert rig.run_until(taken_for_cycles(len(rig.cycle_times), 100), WAIT_S)   # the ramp
         del states[:-1]
-        assert rig.run_until(taken_for_cycles(len(rig.cycle_times)), WAIT_S)
+        assert rig.run_until(taken_for_cycles(len(rig.cycle_times), window_cycles), 4 * WAIT_S)
         states = states[1:]
         stamps = np.array([s.stamp_s for s in states])
-        assert len(stamps) >= 90, len(stamps)
+        assert len(stamps) >= 0.9 * window_cycles, len(stamps)
         # one joint state per SYNC, none skipped, stamped with when its SYNC went out:
         # after its cycle's start (the cycle's work before it), before the next cycle's
         cycles = np.array(rig.cycle_times)
         in_cycle = np.searchsorted(cycles, stamps, side='right') - 1
         np.testing.assert_array_equal(np.diff(in_cycle), 1)
         assert np.all(stamps > cycles[in_cycle]), (stamps - cycles[in_cycle]).min()
-        joint_work, _ = interval_work(stamps, np.array([s.positions for s in states]),
-                                      np.array([s.efforts for s in states]),
-                                      stamps[0], stamps[-1])
-        work = work_at(states[-1].sync_echo) - work_at(states[0].sync_echo)
-        assert work > 0.05 * (stamps[-1] - stamps[0])       # the load takes power
+        _, rule_work = interval_work(stamps, np.array([s.positions for s in states]),
+                                     np.array([s.efforts for s in states]),
+                                     stamps[0], stamps[-1])
+        body_work = np.diff(body_work_at(stamps))
+        assert body_work.sum() > 0.05 * (stamps[-1] - stamps[0])       # the load takes power
+        # The rule holds where an interval is short against the servo's response (time
+        # constant 22 ms): a cycle stalled by a busy machine, or a period stretched for the
+        # VM, holds a whole response, where the product of interval means is no longer the
+        # mean of the product. Both sides are summed over the same regular intervals.
+        regular = np.diff(stamps) <= 1.5 * rig.period_s
+        print(f'work over {regular.sum()} of {regular.size} intervals: rule '
+              f'{rule_work[regular].sum():.4f} J, servos {body_work[regular].sum():.4f} J; '
+              f'all intervals {rule_work.sum():.4f} J vs {body_work.sum():.4f} J')
         if rig.time_scale == 1.0:
-            # (A period stretched for the VM holds a whole servo response per interval:
-            # the product of interval means is no longer the mean of the product.)
-            assert joint_work.sum() == pytest.approx(work, rel=0.05)
+            assert regular.mean() >= 0.5, f'{regular.mean():.0%} of the intervals regular'
+            assert rule_work[regular].sum() == pytest.approx(body_work[regular].sum(), rel=0.05)
 
     def test_all_modules_report_and_diagnostics_are_ok(self, make_rig):
         rig = reporting(make_rig(PATIENT))
