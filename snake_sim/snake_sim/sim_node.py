@@ -68,8 +68,9 @@ _PARAMETER_HELP = {
     'real_time_factor': 'simulated s per wall s (> 0)',
     'publish_clock': 'publish /clock and stamp with sim time from 0; read-only',
     'command_timeout_s': 's without a trajectory before the pose is held',
-    'input_wait_s': 's (wall), with /clock: wait this long for the next trajectory at the end '
-                    'of the last one, sim time standing still; 0 = never',
+    'input_wait_s': 's (wall), with /clock: wait this long for the next trajectory at the '
+                    'input horizon (the last one\'s end, or two stream intervals past the '
+                    'newest), sim time standing still; 0 = never',
 }
 
 
@@ -97,7 +98,7 @@ class SimNode(Node):
         self.sim_clock = conversions.SimClock()   # wall mode: anchored at the first tick
         self._first_tick = True
         self._waiting_since: float | None = None   # monotonic s, waiting for input at this end
-        self._waited_end_s: float | None = None    # the trajectory end waited for (once each)
+        self._waited_horizon_s: float | None = None  # the input horizon waited at (once each)
         self._stale_checked_s: float | None = None  # the staleness time cut at (once each)
         self.input_waits = 0                       # waits begun
         self.input_wait_total_s = 0.0              # wall s spent waiting
@@ -231,17 +232,20 @@ class SimNode(Node):
         self.pacer.record(time.monotonic(), self.sim_time, time.perf_counter() - started)
 
     def _steps_with_input(self, due: int, now: float) -> int:
-        """``due`` cut at the end of the buffered trajectory, with /clock: the sim waits
-        (up to ``input_wait_s`` wall s, once per trajectory end) for the next one rather
-        than run past it, so a gait late on a busy machine leaves the physics as it is."""
+        """``due`` cut at the input horizon, with /clock: the sim waits (up to
+        ``input_wait_s`` wall s, once per horizon) for the next trajectory rather than run
+        past it, so a gait late on a busy machine leaves the physics as it is. The horizon
+        is the end of the buffered trajectory, or while a sender streams them, two of its
+        intervals past the newest (TrajectoryBuffer.stream_horizon_s): the body never runs
+        ahead on a prediction the gait may have revised (its start from straight above all)."""
         due = self._steps_before_stale(due)
-        end_s = self._reference_end_s()
+        horizon_s = self._input_horizon_s()
         covered = due
-        if end_s is not None and self.settings.publish_clock and self.settings.input_wait_s > 0 \
-                and end_s != self._waited_end_s:
-            # steps that end at or before the last point (each samples its reference at
+        if horizon_s is not None and self.settings.publish_clock and self.settings.input_wait_s > 0 \
+                and horizon_s != self._waited_horizon_s:
+            # steps that end at or before the horizon (each samples its reference at
             # its end: _advance)
-            covered = int(np.floor(end_s / self.settings.dt + 1e-6)) - self._steps
+            covered = int(np.floor(horizon_s / self.settings.dt + 1e-6)) - self._steps
         if covered > 0 or due == 0:
             if self._waiting_since is not None:
                 self.input_wait_total_s += now - self._waiting_since
@@ -253,7 +257,7 @@ class SimNode(Node):
         if now - self._waiting_since < self.settings.input_wait_s:
             return 0
         self.input_wait_total_s += now - self._waiting_since
-        self._waiting_since, self._waited_end_s = None, end_s   # the input really ended
+        self._waiting_since, self._waited_horizon_s = None, horizon_s   # the input really ended
         return due
 
     def _steps_before_stale(self, due: int) -> int:
@@ -271,12 +275,14 @@ class SimNode(Node):
             return max(fresh_steps, 0)
         return due
 
-    def _reference_end_s(self) -> float | None:
-        """Sim s of the last buffered trajectory point, None when not following one."""
+    def _input_horizon_s(self) -> float | None:
+        """Sim s the physics may run to on the input it has: the last buffered trajectory
+        point, or the stream's horizon if nearer; None when not following one."""
         end_s = self.buffer.end_s
         if end_s is None or not self.buffer.enabled or self.buffer.status is ReferenceStatus.ESTOP:
             return None
-        return end_s
+        stream_s = self.buffer.stream_horizon_s
+        return end_s if stream_s is None else min(end_s, stream_s)
 
     def _advance(self, steps: int) -> None:
         """Run ``steps`` physics steps, each tracking the reference sampled at its end

@@ -152,6 +152,26 @@ def test_points_beyond_the_limit_are_clipped_and_counted():
     assert buf.clipped_points == 1
 
 
+def test_a_stream_of_trajectories_sets_how_far_a_follower_may_run_ahead():
+    """Streamed at 50 Hz, 0.5 s each: the follower may run two intervals past the newest
+    one's start (40 ms), not to its end; a revised prediction (the gait's start) then
+    finds the body at most that far along the old one."""
+    buf = buffer()
+    times, q = ramp_points(times=np.linspace(0.0, 0.5, 26))
+    horizons = []
+    for k in range(5):
+        buf.accept(0.02 * k, NAMES, times, q, start_s=0.02 * k)
+        horizons.append(buf.stream_horizon_s)
+    assert horizons[:2] == [None, None]                     # no pace from fewer than three
+    assert horizons[2:] == pytest.approx([0.08, 0.10, 0.12])
+    assert buf.end_s == pytest.approx(0.58)
+    buf.accept(0.0, NAMES, times, q, start_s=0.05)          # an older start: not the pace
+    assert buf.stream_horizon_s == pytest.approx(0.12)
+    buf.emergency_stop()
+    buf.set_enabled(True)                                   # a new stream after an e-stop
+    assert buf.stream_horizon_s is None
+
+
 def test_old_points_are_dropped_as_time_passes():
     buf = buffer(timeout_s=100.0)
     for k in range(50):

@@ -41,9 +41,10 @@ class SimSettings:
         for real time then stamps behind the wall clock).
     command_timeout_s: s without a trajectory before holding the pose.
     input_wait_s: s of wall time the sim waits, with publish_clock, for the next
-        trajectory when the physics reaches the end of the last one (the gait,
-        on the sim's /clock, is late on a busy machine), instead of running past
-        it and holding the pose; sim time stands still meanwhile. 0 = never wait.
+        trajectory when the physics reaches its input horizon (the end of the last
+        one, or two stream intervals past the newest: TrajectoryBuffer.
+        stream_horizon_s; the gait, on the sim's /clock, is late on a busy machine),
+        instead of running on and past it; sim time stands still meanwhile. 0 = never.
     """
     physics_rate_hz: float = 1000.0
     publish_rate_hz: float = 100.0
