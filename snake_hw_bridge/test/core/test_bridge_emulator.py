@@ -22,7 +22,7 @@ class Clock:
 def setup():
     config = virtual_config()
     clock = Clock()
-    emulator = EmulatorCore.open(config, DESCRIPTION, clock=clock)
+    emulator = EmulatorCore.open(config, DESCRIPTION, clock=clock, threaded=False)
     host = can.Bus(interface='virtual', channel=config.channel)
     yield emulator, host, clock
     emulator.close()
@@ -30,7 +30,7 @@ def setup():
 
 
 def deliver(emulator, host, frame):
-    """Hand a host frame to the emulator directly (the notifier path, synchronously)."""
+    """Hand a host frame to the emulator directly (no thread reads its bus: lock step)."""
     emulator.on_message(frame)
 
 
@@ -135,7 +135,8 @@ def test_answer_latency_is_stated_in_the_diagnostics():
     """Issue 12, item 7: under load the emulator answered 96-350 ms late, unsaid."""
     config = virtual_config()
     wall = Clock()
-    emulator = EmulatorCore.open(config, DESCRIPTION, clock=Clock(), wall_clock=wall)
+    emulator = EmulatorCore.open(config, DESCRIPTION, clock=Clock(), wall_clock=wall,
+                                 threaded=False)
     try:
         protocol = emulator.protocol
         for counter, late_s in enumerate((0.001, 0.096, 0.350)):
