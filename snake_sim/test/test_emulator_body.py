@@ -1,9 +1,9 @@
 """The emulator's dynamics body (hardware-in-the-loop): the modules move as the simulated snake.
 
 The bridge core and the emulator run back to back on python-can's virtual bus
-(LoopbackRig). The data-path test runs them in lock step on a simulated clock:
-each control cycle moves the clock on by one period and waits until the
-emulator has applied that SYNC, so the physics is the same on any machine load.
+(LoopbackRig), in lock step on a simulated clock: each control cycle moves the
+clock on by one period and the emulator answers its SYNC before the next, so the
+physics and the firmware's watchdog are the same on any machine load.
 A standalone SnakeStepper fed the setpoints read off the bus (decoded with
 cantools from the DBC, not by the code under test) is the independent record.
 """
@@ -34,8 +34,6 @@ PHYSICS_RATE_HZ = 1000.0
 DT = 1.0 / PHYSICS_RATE_HZ
 # Feedback frames round to the DBC's resolution (rad, rad/s, N*m): half a step.
 FEEDBACK_RESOLUTION = {'POSITION': 1e-4, 'VELOCITY': 1e-3, 'TORQUE': 1e-3}
-PATIENT_WATCHDOG_S = 1.0
-PATIENT = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0)
 # One trajectory for the whole run (the gait node would stream): no command timeout.
 STREAMED = BridgeSettings(feedback_timeout_cycles=100, status_timeout_s=2.0, command_timeout_s=10.0,
                           disable_timeout_s=20.0)
@@ -63,15 +61,6 @@ def paper_gait(duration_s: float, points_per_s: int = 100):
         samples.append(gait.sample([0.0]))
         gait.step(1.0 / points_per_s)
     return times, [s.q[0] for s in samples], [s.dq[0] for s in samples]
-
-
-def wait_until(predicate, timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(1e-4)
-    return True
 
 
 class Lockstep:
@@ -199,59 +188,38 @@ def test_paper_gait_through_the_bridge_moves_the_modules_as_the_simulated_snake(
     assert np.ptp(reference[150:], axis=0).min() > 2.0       # the gait was running
 
 
-def tick_until(emulator, predicate, timeout_s: float, ticks: list | None = None) -> bool:
-    """Run the emulator's timer (paced at its period) until ``predicate()`` or the deadline;
-    the time of each tick is appended to ``ticks``."""
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        now = time.monotonic()
-        if now > deadline:
-            return False
-        emulator.tick(now)
-        if ticks is not None:
-            ticks.append(now)
-        time.sleep(proto.EMULATOR_TICK_PERIOD_S)     # the firmware timer's pacing
-    return True
-
-
-def test_firmware_watchdog_stops_the_dynamics_body_in_time_and_it_holds_its_pose():
-    # The heartbeat comes from a Python thread here (the kernel's BCM on SocketCAN), which a
-    # loaded machine delays past the firmware's 0.1 s, stopping the modules before the
-    # host "dies"; the check below is term by term, so a longer timeout proves the same.
-    rig = LoopbackRig(virtual_config(), DESCRIPTION, STREAMED, body=dynamics_body(),
-                      watchdog_timeout_s=PATIENT_WATCHDOG_S)
-    try:
-        emulator, body = rig.emulator, rig.emulator.servos
-        assert rig.run_until(lambda: not any(m.stale for m in rig.bridge.modules), WAIT_S)
-        now = time.monotonic()
-        rig.bridge.set_trajectory(DESCRIPTION.joint_names, *paper_gait(3.0), now, now)
-        assert rig.run_until(lambda: all(s is proto.ModuleState.ENABLED
-                                         for s in emulator.states.values()), WAIT_S)
-        rig.run_for(0.7)                   # past the ramp: the body is moving
-        assert np.abs(body.dq).max() > 0.3
-        # The host dies without a safe stop: no heartbeat, no more setpoints.
-        rig.bridge.notifier.stop()
-        rig.bridge.bus.shutdown()
-        ticks = [time.monotonic()]
-        assert tick_until(emulator, lambda: all(s is proto.ModuleState.WATCHDOG_STOP
-                                                for s in emulator.states.values()), 2.0, ticks)
-        # proto.WATCHDOG_STOP_BOUND_S is heartbeat age + timeout + one tick: checked term by
-        # term on this run's own times (the last heartbeat heard, the ticks run), so late
-        # ticks on a loaded machine make no difference. Stopped at the first tick past
-        # the timeout, not later:
-        heard = emulator.last_heartbeat_s
-        assert len(ticks) >= 2, 'the modules stopped before the host died'
-        assert ticks[-1] - heard > PATIENT_WATCHDOG_S >= ticks[-2] - heard, \
-            (ticks[-2:], heard)
-        # Stopped modules hold where they stopped (not straight, not limp).
-        held = body.hold_q.copy()
-        assert np.abs(held).max() > 0.1
-        settled = time.monotonic() + 0.5
-        tick_until(emulator, lambda: time.monotonic() > settled, 1.0)
-        np.testing.assert_allclose(body.q, held, atol=0.03)
-        assert np.abs(body.dq).max() < 0.1
-    finally:
-        rig.close()
+def test_firmware_watchdog_stops_the_dynamics_body_in_time_and_it_holds_its_pose(lockstep):
+    rig, clock = lockstep.rig, lockstep.clock
+    emulator, body = rig.emulator, rig.emulator.servos
+    while any(m.stale for m in rig.bridge.modules):
+        lockstep.cycle()
+    rig.bridge.set_trajectory(DESCRIPTION.joint_names, *paper_gait(3.0), clock.now, clock.now)
+    for _ in range(round(0.7 / rig.period_s)):      # past the ramp: the body is moving
+        lockstep.cycle()
+    assert all(s is proto.ModuleState.ENABLED for s in emulator.states.values())
+    assert np.abs(body.dq).max() > 0.3
+    # The host dies without a safe stop: no heartbeat, no more setpoints; the firmware's
+    # timer ticks on at its period.
+    ticks = [clock.now]
+    while not all(s is proto.ModuleState.WATCHDOG_STOP for s in emulator.states.values()):
+        assert clock.now - ticks[0] < 2.0, 'the watchdog did not stop the modules'
+        clock.now += proto.EMULATOR_TICK_PERIOD_S
+        emulator.tick()
+        ticks.append(clock.now)
+    # proto.WATCHDOG_STOP_BOUND_S is heartbeat age + timeout + one tick: stopped at the
+    # first tick past the firmware's timeout after the last heartbeat heard, not later.
+    heard = emulator.last_heartbeat_s
+    assert clock.now - heard <= proto.WATCHDOG_STOP_BOUND_S
+    assert ticks[-1] - heard > proto.FIRMWARE_WATCHDOG_TIMEOUT_S >= ticks[-2] - heard, \
+        (ticks[-2:], heard)
+    # Stopped modules hold where they stopped (not straight, not limp).
+    held = body.hold_q.copy()
+    assert np.abs(held).max() > 0.1
+    for _ in range(round(0.5 / proto.EMULATOR_TICK_PERIOD_S)):
+        clock.now += proto.EMULATOR_TICK_PERIOD_S
+        emulator.tick()
+    np.testing.assert_allclose(body.q, held, atol=0.03)
+    assert np.abs(body.dq).max() < 0.1
 
 
 # -- the emulator's firmware with the dynamics body, on a hand-driven clock -----------------
