@@ -4,7 +4,8 @@
 ``INTERFACE``/``CHANNEL``/``BITRATE``. Here it runs on python-can's ``virtual``
 bus (:class:`TestBridgeBackToBackVirtual`); the vcan VM re-runs it on SocketCAN
 by subclassing with ``INTERFACE = 'socketcan'`` and ``CHANNEL = 'vcan0'``
-(like python-can's test/back2back_test.py). A monitor bus records every frame;
+(like python-can's test/back2back_test.py), the tests marked ``kernel_can`` only. A
+monitor bus records every frame;
 the test decodes them with cantools from the DBC, not with the code under test.
 
 Durations are written for this machine; ``TIME_SCALE`` stretches all of them
@@ -51,6 +52,11 @@ STREAMING = dataclasses.replace(PATIENT, command_timeout_s=5.0, disable_timeout_
 WAIT_S = 5.0      # s, deadline (scaled) for conditions that normally hold within a few cycles;
                   # times the VM's TIME_SCALE (>= 30) it stays inside pytest's 300 s timeout,
                   # so a failure shows its message (rig_summary) instead of a timeout
+# The tests whose outcome the kernel's CAN stack decides on SocketCAN: the frames through
+# its sockets, the heartbeat from its broadcast manager (BCM) and with it the socket's
+# end, its error frames. The vcan VM re-runs only these; the rest is the bridge's logic,
+# the same on any bus, which the virtual bus proves on the host.
+through_the_kernel = pytest.mark.kernel_can
 # Python's heartbeat thread can be late by more than the firmware's 100 ms on a loaded
 # machine (SocketCAN sends it from the kernel); only the watchdog test keeps 100 ms.
 PATIENT_FIRMWARE_S = 1.0
@@ -255,6 +261,7 @@ class BridgeBackToBack:
         return rig
 
     # -- the data path ------------------------------------------------------------------
+    @through_the_kernel
     def test_gait_trajectory_reaches_the_bus_and_feedback_comes_back(self, make_rig):
         rig = reporting(make_rig(STREAMING))
         # The gait keeps its speed (a slower one would need smaller torques than the
@@ -383,6 +390,7 @@ class BridgeBackToBack:
             assert regular.mean() >= 0.5, f'{regular.mean():.0%} of the intervals regular'
             assert rule_work[regular].sum() == pytest.approx(body_work[regular].sum(), rel=0.05)
 
+    @through_the_kernel
     def test_all_modules_report_and_diagnostics_are_ok(self, make_rig):
         rig = reporting(make_rig(PATIENT))
         constant_trajectory(rig, np.zeros(N_JOINTS))
@@ -476,6 +484,7 @@ class BridgeBackToBack:
         enabled.inject(enabled.bridge.protocol.estop_frame())
         assert enabled.run_until(lambda: enabled.bridge.state is BridgeState.ESTOP, WAIT_S)
 
+    @through_the_kernel
     def test_modules_stop_on_their_own_when_the_host_dies(self, make_rig):
         # PATIENT_FIRMWARE_S, not the firmware's 0.1 s: on virtual the heartbeat is a Python
         # thread a loaded machine delays by more; the check is term by term, so any
@@ -506,6 +515,7 @@ class BridgeBackToBack:
         lines = [t for _, t in rig.emulator.events if t.endswith('watchdog stop')]
         assert len(lines) == len(rig.emulator.node_ids)
 
+    @through_the_kernel
     def test_heartbeat_period(self, rig):
         rig.monitored()
         rig.run_for(0.3)
@@ -619,6 +629,7 @@ class BridgeBackToBack:
         assert rig.run_until(lambda: bridge.state is BridgeState.FAULT, WAIT_S)
         assert 'module 4 (joint_4) fault OVERCURRENT' in bridge.reason
 
+    @through_the_kernel
     def test_bus_off_is_reported_and_recovered(self, enabled):
         rig, bridge = enabled, enabled.bridge
         rig.inject(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True, data=bytes(8)))

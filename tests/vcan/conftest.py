@@ -33,6 +33,18 @@ def pytest_ignore_collect(collection_path, config):
     return (collection_path.name in HOST_SIDE) == IN_GUEST
 
 
+def pytest_collection_modifyitems(config, items):
+    """In the guest, of the bridge's back-to-back suite only the tests marked ``kernel_can``:
+    the rest is the bridge's logic, the same on any bus, proven on the host's virtual bus."""
+    suite, kept = [], []
+    for item in items:
+        in_suite = item.path.name == 'test_vcan_back2back.py'
+        (kept if not in_suite or item.get_closest_marker('kernel_can') else suite).append(item)
+    if suite:
+        config.hook.pytest_deselected(items=suite)
+        items[:] = kept
+
+
 @pytest.fixture(scope='session')
 def vcan_ros_settings() -> dict:
     """The ROS environment of the whole VM session.

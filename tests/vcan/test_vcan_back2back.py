@@ -3,7 +3,10 @@
 The suite (``snake_hw_bridge/test/test_bridge_back2back.py``, class
 ``BridgeBackToBack``) takes its bus from class attributes, like python-can's
 test/back2back_test.py; here bridge core, emulator and monitor each open their
-own socket on vcan0, so every frame goes through the kernel. The suite's durations
+own socket on vcan0, so every frame goes through the kernel. Only the suite's tests
+marked ``kernel_can`` run here (what the kernel decides: frames through its sockets,
+the BCM heartbeat and its end with the socket, error frames); the others are the
+bridge's logic, proven on the host's virtual bus. The suite's durations
 are stretched by ``TIME_SCALE`` for the emulated CPU: calibrated once per session
 from the measured cost of a control cycle (``VCAN_TIME_SCALE`` overrides it).
 """
