@@ -95,7 +95,7 @@ SLEW_RESOLUTION = 5e-4
 # can have sampled in: serpenoid time fit (xatol 1e-4 s) plus interpolation between
 # the gait's points (~3e-3 rad at 0.6 rad/s, 5 ms). Not a scheduling bound.
 INSTANT_FIT_TOLERANCE_S = 0.03
-MAX_FIT_SHIFT_S = 1.0  # s, the per-SYNC instant is searched this far around the fit
+FIT_GRID_POINTS = 129    # the per-SYNC instant's first search: 49 ms apart at omega 1 rad/s
 # s, the least slack allowed for the emulator's timer running late; the test adds the
 # lateness it measures on the bus in the same run (see measured_status_lateness).
 SCHEDULING_SLACK_S = 0.25
@@ -188,13 +188,22 @@ def fit_gait_time_offset(times, q_sent, params: SerpenoidParams) -> float:
 
 
 def fit_gait_instants(nominal, q_sent, params: SerpenoidParams):
-    """Per sample, the serpenoid time within ``MAX_FIT_SHIFT_S`` of ``nominal`` whose joint
-    angles best match that sample's ``q_sent`` row (a travelling wave: one such time)."""
+    """Per sample, the serpenoid time within half a gait period of ``nominal`` whose joint
+    angles best match that sample's ``q_sent`` row (a travelling wave: one such time per
+    period). Searched on a grid first, then refined: a cycle preempted between sampling
+    and its SYNC (over a second on a starved emulated CPU) sampled far from ``nominal``,
+    beyond the reach of a local search around it."""
+    half_period = np.pi / params.omega
+    grid = np.linspace(-half_period, half_period, FIT_GRID_POINTS)
+    step = grid[1] - grid[0]
+
     def fit(t_nominal, q_row):
         def cost(t):
             return float(np.sum((serpenoid(np.array([t]), params, N_JOINTS)[0][0] - q_row) ** 2))
-        return minimize_scalar(cost, bounds=(t_nominal - MAX_FIT_SHIFT_S, t_nominal + MAX_FIT_SHIFT_S),
-                               method='bounded', options={'xatol': 1e-4}).x
+        coarse = serpenoid(t_nominal + grid, params, N_JOINTS)[0]
+        best = t_nominal + grid[np.argmin(np.sum((coarse - q_row) ** 2, axis=1))]
+        return minimize_scalar(cost, bounds=(best - step, best + step), method='bounded',
+                               options={'xatol': 1e-4}).x
     return np.array([fit(t, row) for t, row in zip(nominal, q_sent)])
 
 
