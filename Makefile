@@ -34,9 +34,12 @@ demo: setup
 # Everything: linters, package tests, whole-stack tests, then the vcan set in a
 # VM when this machine can run one (it says so clearly when it skips; under CI=true
 # a vcan set that cannot run, a skipped test or pytest's exit 5, nothing collected,
-# is a failure).
+# is a failure).  The tests that keep no time with other processes run on both
+# cores side by side (pytest-xdist); the real_time ones (nodes, wall-clock rigs)
+# then run one at a time on the otherwise idle machine.
 test: setup
-	$(IN_ENV) python -m pytest $(PYTEST_ARGS)
+	$(IN_ENV) python -m pytest -m "not real_time" -n 2 $(PYTEST_ARGS)
+	$(IN_ENV) python -m pytest -m real_time $(PYTEST_ARGS)
 	$(MAKE) --no-print-directory test-vcan VCAN_OPTIONAL=$$([ "$${CI:-}" = true ] && echo 0 || echo 1)
 
 test-fast: setup

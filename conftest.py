@@ -287,6 +287,19 @@ def start_recording(ros_node, launch_node):
 
 
 # -- CI: a skip is a failure ------------------------------------------------------------
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Mark ``real_time`` every test that runs ROS nodes (it takes ``ros_env``): with the
+    tests marked so by hand (a rig paced on the wall clock), ``make test`` runs them one
+    at a time after the rest, which runs on both cores side by side (``-m 'not
+    real_time'``, pytest-xdist): logic on a simulated clock gives the same result under
+    any load, while processes that keep time with each other are what a load disturbs.
+    Runs before ``-m`` selects."""
+    for item in items:
+        if 'ros_env' in getattr(item, 'fixturenames', ()):
+            item.add_marker(pytest.mark.real_time)
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     """Under ``CI=true`` a skipped test fails: every dependency of the suite is pinned in

@@ -38,6 +38,8 @@ from snake_hw_bridge.core.loopback import LoopbackRig, virtual_config
 from snake_hw_bridge.core.servo_model import ServoParams
 from snake_hw_bridge.core.trajectory import SetpointLimiter, TrajectoryRejected, step_dt
 
+# The rig runs on the wall clock, its heartbeat and both cores' Notifiers on threads.
+pytestmark = pytest.mark.real_time
 DESCRIPTION = load_description()
 NAMES = DESCRIPTION.joint_names
 N_JOINTS = DESCRIPTION.n_joints

@@ -73,6 +73,6 @@ fi
 echo "== vcan set, inside the VM =="
 start=$(date +%s%N)
 "$python" "$here/vm_run.py" --timeout "$guest_timeout_s" --cpus "$guest_cpus" "${cached[@]}" -- \
-    "$python" -m pytest -p no:cacheprovider tests/vcan "$@" || status=1
+    "$python" -m pytest -p no:cacheprovider --durations=15 tests/vcan "$@" || status=1
 echo "vcan VM set: $(( $(elapsed_ms "$start") / 1000 )) s including boot"
 exit "$status"

@@ -180,6 +180,7 @@ def run_phase(rig, duration_s, at_start=None):
             done[0] if done else None)
 
 
+@pytest.mark.real_time
 def test_a_huge_trajectory_message_is_rejected_and_sync_keeps_its_pace():
     huge, largest = trajectory_cdr(10_000), trajectory_cdr(MAX_TRAJECTORY_POINTS)
     assert conversions.trajectory_point_count(huge) == 10_000
