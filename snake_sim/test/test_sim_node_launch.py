@@ -160,3 +160,52 @@ def test_bad_parameters_exit_with_code_2(launch_node, params, message):
     process = launch_node('snake_sim', 'sim_node', params=params)
     assert process.wait_exit(30) == 2
     assert message in process.output()
+
+
+@pytest.mark.slow
+def test_on_its_clock_the_sim_runs_no_further_than_two_stream_intervals_ahead(launch_node,
+                                                                              ros_node):
+    """Trajectories streamed at 50 Hz on the sim's /clock (0.5 s of points each, as the
+    gait's), then none (a gait starved on a busy machine): sim time stops two intervals
+    past the newest one's start instead of running on along its prediction, and goes on
+    as soon as the next arrives. A gait's first moving trajectory, however late, so
+    finds the body at most 40 ms along the straight pose it replaces."""
+    launch_node('snake_sim', 'sim_node', params={
+        'publish_clock': True, 'use_sim_time': True, 'input_wait_s': 30.0,
+        'diagnostics_rate_hz': 10.0})
+    clocks = ros_node.collect(Clock, '/clock', qos=1000)
+    diagnostics = ros_node.collect(DiagnosticArray, interface.DIAGNOSTICS_TOPIC)
+    publisher = ros_node.create_publisher(JointTrajectory, interface.TRAJECTORY_TOPIC, 10)
+    assert ros_node.wait_for_match(publisher, 20)
+    assert ros_node.spin_until(lambda: clocks and sim_status(diagnostics)[0] is not None, 30)
+
+    def now_s():
+        return clocks[-1].clock.sec + clocks[-1].clock.nanosec * 1e-9
+
+    def straight_from(start_s):
+        msg = JointTrajectory(joint_names=NAMES, points=[
+            JointTrajectoryPoint(positions=[0.0] * len(NAMES), velocities=[0.0] * len(NAMES),
+                                 time_from_start=Duration(nanosec=20_000_000 * k))
+            for k in range(26)])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(start_s), round(start_s % 1 * 1e9)
+        return msg
+
+    newest = None          # s, the newest start sent: every 20 ms of sim time, as a gait
+    for _ in range(50):
+        due = np.floor(now_s() / 0.02 + 1e-9) * 0.02
+        newest = due if newest is None else max(due, newest + 0.02)
+        publisher.publish(straight_from(newest))
+        ros_node.spin_until(lambda due_s=newest + 0.02: now_s() > due_s - 1e-9, 10)
+    waits = int(sim_status(diagnostics)[0]['input_waits'])
+    # The sender falls silent: the sim waits, at two intervals past the newest start
+    # (its status, one per sim instant, says when: sim_time_s, to 10 ms).
+    assert ros_node.spin_until(
+        lambda: int(sim_status(diagnostics)[0]['input_waits']) > waits, 30), (
+        sim_status(diagnostics), now_s(), newest)
+    waiting_at = float(sim_status(diagnostics)[0]['sim_time_s'])
+    assert newest < waiting_at <= newest + 0.04 + 0.005, (waiting_at, newest)
+    seen = len(clocks)
+    # The next trajectory lets it go on.
+    publisher.publish(straight_from(newest + 0.02))
+    assert ros_node.spin_until(lambda: now_s() > newest + 0.05, 30), (now_s(), newest)
+    assert len(clocks) > seen
