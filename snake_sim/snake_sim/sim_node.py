@@ -250,6 +250,11 @@ class SimNode(Node):
             if self._waiting_since is not None:
                 self.input_wait_total_s += now - self._waiting_since
                 self._waiting_since = None
+            if 0 < covered < due:
+                # The physics reaches the horizon in this tick: the wait begins now, so the
+                # status published at this sim instant (one per instant) says so.
+                self._waiting_since = now
+                self.input_waits += 1
             return min(due, covered)
         if self._waiting_since is None:
             self._waiting_since = now
@@ -258,6 +263,9 @@ class SimNode(Node):
             return 0
         self.input_wait_total_s += now - self._waiting_since
         self._waiting_since, self._waited_horizon_s = None, horizon_s   # the input really ended
+        # A sender that slowed down (gait_node's rate_hz) or stopped: its old pace would
+        # hold the physics at every message; three new trajectories set the new one.
+        self.buffer.forget_stream_pace()
         return due
 
     def _steps_before_stale(self, due: int) -> int:

@@ -172,6 +172,22 @@ def test_a_stream_of_trajectories_sets_how_far_a_follower_may_run_ahead():
     assert buf.stream_horizon_s is None
 
 
+def test_a_stream_stamped_behind_the_follower_is_paced_from_its_receipt():
+    """A sender 50 ms behind (it stamps the state it planned from): the horizon runs two
+    intervals past each message's receipt, so the follower reaches the sender's next
+    deadline instead of waiting for a message that cannot come until it does."""
+    buf = buffer()
+    times, q = ramp_points(times=np.linspace(0.0, 0.5, 26))
+    for k in range(4):
+        buf.accept(0.02 * k + 0.05, NAMES, times, q, start_s=0.02 * k)
+    assert buf.stream_horizon_s == pytest.approx(0.06 + 0.05 + 0.04)
+    buf.forget_stream_pace()                                # the sender slowed down
+    assert buf.stream_horizon_s is None
+    for k in range(3):
+        buf.accept(1.0 + 0.1 * k, NAMES, times, q, start_s=1.0 + 0.1 * k)
+    assert buf.stream_horizon_s == pytest.approx(1.2 + 0.2)  # its new 10 Hz pace
+
+
 def test_old_points_are_dropped_as_time_passes():
     buf = buffer(timeout_s=100.0)
     for k in range(50):

@@ -167,9 +167,9 @@ def test_on_its_clock_the_sim_runs_no_further_than_two_stream_intervals_ahead(la
                                                                               ros_node):
     """Trajectories streamed at 50 Hz on the sim's /clock (0.5 s of points each, as the
     gait's), then none (a gait starved on a busy machine): sim time stops two intervals
-    past the newest one's start instead of running on along its prediction, and goes on
-    as soon as the next arrives. A gait's first moving trajectory, however late, so
-    finds the body at most 40 ms along the straight pose it replaces."""
+    past the newest one instead of running on along its prediction, and goes on as soon
+    as the next arrives. A gait's first moving trajectory, late by less than
+    input_wait_s, so finds the body at most two intervals along the straight pose."""
     launch_node('snake_sim', 'sim_node', params={
         'publish_clock': True, 'use_sim_time': True, 'input_wait_s': 30.0,
         'diagnostics_rate_hz': 10.0})
@@ -203,7 +203,9 @@ def test_on_its_clock_the_sim_runs_no_further_than_two_stream_intervals_ahead(la
         lambda: int(sim_status(diagnostics)[0]['input_waits']) > waits, 30), (
         sim_status(diagnostics), now_s(), newest)
     waiting_at = float(sim_status(diagnostics)[0]['sim_time_s'])
-    assert newest < waiting_at <= newest + 0.04 + 0.005, (waiting_at, newest)
+    # Two intervals past the newest's receipt, which is at most an interval and a tick
+    # after its start here; without the stream horizon, 0.5 s along its points.
+    assert newest < waiting_at <= newest + 4 * 0.02 + 0.005, (waiting_at, newest)
     seen = len(clocks)
     # The next trajectory lets it go on.
     publisher.publish(straight_from(newest + 0.02))

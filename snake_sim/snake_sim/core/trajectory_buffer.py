@@ -57,7 +57,7 @@ TrajectoryError = TrajectoryRejected
 # one-step torque spike of ~-30 W in starved runs). Far below any step, far above the
 # rounding of float seconds (2.4e-7 s even at epoch times).
 SAME_INSTANT_S = 1e-6
-# The stream pace: the median interval between the first points of the last
+# The stream pace: the median of the intervals between the first points of the last
 # STREAM_HISTORY trajectories; a follower may run STREAM_LEAD_INTERVALS of them past
 # the newest (one for the next message to be due, one for its delivery).
 STREAM_HISTORY = 9
@@ -120,8 +120,9 @@ class TrajectoryBuffer:
         self._enabled = True
         self._estopped = False
         self._hold: np.ndarray | None = None
-        # first-point times (s) of the latest trajectories: a sender's stream pace
-        self._starts: collections.deque[float] = collections.deque(maxlen=STREAM_HISTORY)
+        # (first point, receipt) times (s) of the latest trajectories: a sender's stream
+        self._stream: collections.deque[tuple[float, float]] = collections.deque(
+            maxlen=STREAM_HISTORY)
         self.status = ReferenceStatus.NO_INPUT
         # counters for diagnostics
         self.accepted = 0
@@ -144,7 +145,7 @@ class TrajectoryBuffer:
         if on and not self.enabled:
             self._points = None
             self._last_received = None
-            self._starts.clear()
+            self._stream.clear()
         self._enabled = bool(on)
         if on:
             self._estopped = False
@@ -157,15 +158,23 @@ class TrajectoryBuffer:
     @property
     def stream_horizon_s(self) -> float | None:
         """s, how far a follower may run ahead of the newest trajectory while a sender
-        streams them: STREAM_LEAD_INTERVALS of its intervals past the newest one's first
-        point (the next is due after one). Beyond it the follower would be running on a
-        prediction the sender may already have revised (a gait that starts, turns or
-        stops), so a follower that can wait (the sim on its own clock) waits there.
-        None: fewer than three trajectories since the last enable (no pace known)."""
-        if len(self._starts) < 3:
+        streams them: STREAM_LEAD_INTERVALS of the sender's interval (the median between
+        first points) past the newest one's first point or its receipt, whichever is
+        later (a sender that stamps behind the follower's time is paced from when its
+        messages come). Beyond it the follower would be running on a prediction the
+        sender may already have revised (a gait that starts, turns or stops), so a
+        follower that can wait (the sim on its own clock) waits there. None: fewer than
+        three trajectories since the last enable or :meth:`forget_stream_pace`."""
+        if len(self._stream) < 3:
             return None
-        interval = float(np.median(np.diff(self._starts)))
-        return self._starts[-1] + STREAM_LEAD_INTERVALS * max(interval, 0.0)
+        starts = [start for start, _ in self._stream]
+        interval = max(float(np.median(np.diff(starts))), 0.0)
+        return max(self._stream[-1]) + STREAM_LEAD_INTERVALS * interval
+
+    def forget_stream_pace(self) -> None:
+        """Drop the sender's pace (a follower that waited in vain at the stream horizon:
+        the sender has slowed down or stopped); three new trajectories set it again."""
+        self._stream.clear()
 
     @property
     def stale_after_s(self) -> float | None:
@@ -177,7 +186,7 @@ class TrajectoryBuffer:
         """Hold the pose now and ignore trajectories until enabled again."""
         self._estopped = True
         self._points = None
-        self._starts.clear()
+        self._stream.clear()
 
     def accept(self, received_s: float, joint_names: Sequence[str], time_from_start,
                positions, velocities=None, *, start_s: float | None = None,
@@ -202,8 +211,8 @@ class TrajectoryBuffer:
             return
         self._last_received = float(received_s)
         old = self._points
-        if not self._starts or points.times[0] > self._starts[-1]:
-            self._starts.append(float(points.times[0]))
+        if not self._stream or points.times[0] > self._stream[-1][0]:
+            self._stream.append((float(points.times[0]), float(received_s)))
         if old is not None:
             keep = old.times < points.times[0]
             points = _Points(*(np.concatenate((getattr(old, f.name)[keep],
