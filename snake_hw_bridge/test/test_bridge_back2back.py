@@ -348,7 +348,8 @@ class BridgeBackToBack:
             time, as the 8-bit SYNC counter wraps within the window."""
             instants, works = (np.array(column) for column in zip(*sampled))
             nearest = np.abs(instants[None, :] - stamps[:, None]).argmin(axis=1)
-            assert np.abs(instants[nearest] - stamps).max() < 0.25 * rig.period_s
+            # (half a period: the stamp is read after the send returns, a thread switch later)
+            assert np.abs(instants[nearest] - stamps).max() < 0.5 * rig.period_s
             return works[nearest]
         window_cycles = 400                # 2 s at 200 Hz, past the 0.5 s ramp
         times, q, dq = ramped_gait(duration_s=rig.scaled(3.5))

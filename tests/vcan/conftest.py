@@ -40,6 +40,9 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         in_suite = item.path.name == 'test_vcan_back2back.py'
         (kept if not in_suite or item.get_closest_marker('kernel_can') else suite).append(item)
+    if suite and not any(item.path.name == 'test_vcan_back2back.py' for item in kept):
+        raise pytest.UsageError('no back-to-back test is marked kernel_can: the guest would '
+                                'run none of the suite')
     if suite:
         config.hook.pytest_deselected(items=suite)
         items[:] = kept

@@ -229,7 +229,8 @@ class BridgeCore(ClosedOnExit):
     bits_seen = _machine_attribute('bits_seen')
     bus = property(lambda core: core.io.bus, doc='The python-can bus.')
     rx = property(lambda core: core.io.rx, doc='The received-frame queue.')
-    notifier = property(lambda core: core.io.notifier, doc="python-can's Notifier.")
+    notifier = property(lambda core: core.io.notifier,
+                        doc="python-can's Notifier (None on an IO that reads the bus itself).")
 
     @property
     def settings(self) -> BridgeSettings:

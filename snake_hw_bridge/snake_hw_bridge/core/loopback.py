@@ -52,7 +52,8 @@ class LockstepIO(BridgeIO):
 
     def send_heartbeat_due(self) -> None:
         now = self._clock()
-        if now - self._heartbeat_s >= HEARTBEAT_PERIOD_S:
+        # (a tolerance: a period of cycles summed in floating point falls a hair short)
+        if now - self._heartbeat_s >= HEARTBEAT_PERIOD_S - 1e-9:
             self._heartbeat_s = now
             self.send(self._heartbeat)
 
