@@ -172,16 +172,17 @@ def test_a_stream_of_trajectories_sets_how_far_a_follower_may_run_ahead():
     assert buf.stream_horizon_s is None
 
 
-def test_a_stream_stamped_behind_the_follower_is_paced_from_its_receipt():
-    """A sender 50 ms behind (it stamps the state it planned from): the horizon runs two
-    intervals past each message's receipt, so the follower reaches the sender's next
-    deadline instead of waiting for a message that cannot come until it does."""
+def test_a_stream_is_paced_at_the_senders_stamps_and_its_pace_can_be_dropped():
+    """Stamps 50 ms behind their receipt (the sender's clock lags: a starved gait): the
+    horizon follows the stamps, so the follower waits for the sender to catch up; a
+    pace dropped (the follower waited in vain: the sender slowed down) is set again by
+    three new trajectories."""
     buf = buffer()
     times, q = ramp_points(times=np.linspace(0.0, 0.5, 26))
     for k in range(4):
         buf.accept(0.02 * k + 0.05, NAMES, times, q, start_s=0.02 * k)
-    assert buf.stream_horizon_s == pytest.approx(0.06 + 0.05 + 0.04)
-    buf.forget_stream_pace()                                # the sender slowed down
+    assert buf.stream_horizon_s == pytest.approx(0.06 + 0.04)
+    buf.forget_stream_pace()
     assert buf.stream_horizon_s is None
     for k in range(3):
         buf.accept(1.0 + 0.1 * k, NAMES, times, q, start_s=1.0 + 0.1 * k)

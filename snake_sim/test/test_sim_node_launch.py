@@ -203,9 +203,8 @@ def test_on_its_clock_the_sim_runs_no_further_than_two_stream_intervals_ahead(la
         lambda: int(sim_status(diagnostics)[0]['input_waits']) > waits, 30), (
         sim_status(diagnostics), now_s(), newest)
     waiting_at = float(sim_status(diagnostics)[0]['sim_time_s'])
-    # Two intervals past the newest's receipt, which is at most an interval and a tick
-    # after its start here; without the stream horizon, 0.5 s along its points.
-    assert newest < waiting_at <= newest + 4 * 0.02 + 0.005, (waiting_at, newest)
+    # Two intervals past the newest's start; without the stream horizon, 0.5 s along it.
+    assert newest < waiting_at <= newest + 2 * 0.02 + 0.005, (waiting_at, newest)
     seen = len(clocks)
     # The next trajectory lets it go on.
     publisher.publish(straight_from(newest + 0.02))

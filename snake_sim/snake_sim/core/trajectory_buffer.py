@@ -120,9 +120,8 @@ class TrajectoryBuffer:
         self._enabled = True
         self._estopped = False
         self._hold: np.ndarray | None = None
-        # (first point, receipt) times (s) of the latest trajectories: a sender's stream
-        self._stream: collections.deque[tuple[float, float]] = collections.deque(
-            maxlen=STREAM_HISTORY)
+        # first-point times (s) of the latest trajectories: a sender's stream pace
+        self._stream: collections.deque[float] = collections.deque(maxlen=STREAM_HISTORY)
         self.status = ReferenceStatus.NO_INPUT
         # counters for diagnostics
         self.accepted = 0
@@ -159,17 +158,16 @@ class TrajectoryBuffer:
     def stream_horizon_s(self) -> float | None:
         """s, how far a follower may run ahead of the newest trajectory while a sender
         streams them: STREAM_LEAD_INTERVALS of the sender's interval (the median between
-        first points) past the newest one's first point or its receipt, whichever is
-        later (a sender that stamps behind the follower's time is paced from when its
-        messages come). Beyond it the follower would be running on a prediction the
-        sender may already have revised (a gait that starts, turns or stops), so a
-        follower that can wait (the sim on its own clock) waits there. None: fewer than
-        three trajectories since the last enable or :meth:`forget_stream_pace`."""
+        first points) past the newest one's first point. Beyond it the follower would be
+        running on a prediction the sender may already have revised (a gait that starts,
+        turns or stops), so a follower that can wait (the sim on its own clock) waits
+        there. Anchored at the sender's time, not the receipt: a sender whose clock lags
+        (a gait starved on a busy machine) holds the follower back with it. None: fewer
+        than three trajectories since the last enable or :meth:`forget_stream_pace`."""
         if len(self._stream) < 3:
             return None
-        starts = [start for start, _ in self._stream]
-        interval = max(float(np.median(np.diff(starts))), 0.0)
-        return max(self._stream[-1]) + STREAM_LEAD_INTERVALS * interval
+        interval = max(float(np.median(np.diff(self._stream))), 0.0)
+        return self._stream[-1] + STREAM_LEAD_INTERVALS * interval
 
     def forget_stream_pace(self) -> None:
         """Drop the sender's pace (a follower that waited in vain at the stream horizon:
@@ -211,8 +209,8 @@ class TrajectoryBuffer:
             return
         self._last_received = float(received_s)
         old = self._points
-        if not self._stream or points.times[0] > self._stream[-1][0]:
-            self._stream.append((float(points.times[0]), float(received_s)))
+        if not self._stream or points.times[0] > self._stream[-1]:
+            self._stream.append(float(points.times[0]))
         if old is not None:
             keep = old.times < points.times[0]
             points = _Points(*(np.concatenate((getattr(old, f.name)[keep],
