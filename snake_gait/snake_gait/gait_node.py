@@ -130,7 +130,11 @@ class GaitNode(Node):
         self.create_subscription(Float64MultiArray, interface.TERRAIN_FRICTION_TOPIC,
                                  self._on_ground_estimate, 10)
         self.create_service(SetBool, interface.ENABLE_SERVICE, self._on_enable)
-        self._last_tick = self._now_s()
+        # s, the previous tick; None until the first, which starts the generator's time:
+        # on use_sim_time the clock reads 0 until /clock comes, and stepping the
+        # generator across that gap would take an enabled gait through its whole ramp
+        # in one step.
+        self._last_tick: float | None = None
         self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_tick)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.generator.enable(self.settings.autostart)
@@ -215,7 +219,7 @@ class GaitNode(Node):
         # messages join up even when the timer fires late.
         now_time = self.get_clock().now()
         now = now_time.nanoseconds * 1e-9
-        self.generator.step(max(0.0, now - self._last_tick))
+        self.generator.step(0.0 if self._last_tick is None else max(0.0, now - self._last_tick))
         self._last_tick = now
         self._follow(self.commander.tick(now))
         times = [self.settings.horizon_s * k / (self.settings.horizon_points - 1)

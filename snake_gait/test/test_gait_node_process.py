@@ -165,3 +165,33 @@ def test_cmd_vel_steers_and_stale_command_stops_the_wave(gait, ros_node):
     assert ros_node.spin_until(lambda: latest('cmd_vel_active') == 'False'
                                and float(latest('omega')) == 0.0, timeout=10.0)
     assert 'stopping the wave' in process.output()
+
+
+def test_on_sim_time_an_enabled_gait_starts_its_ramp_when_the_clock_starts(launch_node,
+                                                                          ros_node):
+    """Enabled before any /clock (a sim whose clock the gait has not matched yet, as on a
+    busy machine): the gait's time starts at its first tick, so its first trajectory is
+    the ramp's start from straight, not the whole ramp taken in one step."""
+    from rosgraph_msgs.msg import Clock
+    process = launch_node('snake_gait', 'gait_node', params={
+        'use_sim_time': True, 'autostart': False, 'alpha': 0.7, 'omega': 3.0})
+    process.wait_for_output(r'waiting for ~/enable', timeout=30)
+    trajectories = ros_node.collect(JointTrajectory, interface.TRAJECTORY_TOPIC, 50)
+    clock_pub = ros_node.create_publisher(Clock, '/clock', 10)
+    assert ros_node.call(SetBool, '/gait_node/enable', SetBool.Request(data=True)).success
+    assert ros_node.wait_for_match(clock_pub, 20)
+    start_ns = 5 * 10**9                       # the sim's clock has run 5 s already
+
+    def tick_clock(k):
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = divmod(start_ns + k * 10_000_000, 10**9)
+        clock_pub.publish(clock)
+    for k in range(3000):                      # 10 ms of sim time a step until one comes
+        tick_clock(k)
+        if ros_node.spin_until(lambda: bool(trajectories), 0.01):
+            break
+    assert trajectories, 'no trajectory on the clock'
+    first = np.array(trajectories[0].points[0].positions)
+    stamp = trajectories[0].header.stamp.sec + trajectories[0].header.stamp.nanosec * 1e-9
+    assert stamp >= start_ns * 1e-9
+    assert np.abs(first).max() < 0.05, first        # straight: the ramp just began
