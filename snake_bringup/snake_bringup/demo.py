@@ -139,10 +139,13 @@ def demo(options) -> int:
     watcher = None
     try:
         watcher = Watcher(int(env['ROS_DOMAIN_ID']))
+        # The gait moves only once the body follows its (straight) stream: the sim
+        # tracking, so the gait's clock runs and its trajectories reach the sim.
         wait_until_up(watcher, children, (SIM_STATUS, MONITOR_STATUS), recorder,
                       [t for t in DEFAULT_TOPICS if t in (
                           interface.TRAJECTORY_TOPIC, interface.JOINT_STATES_TOPIC,
-                          interface.ODOM_TOPIC, interface.DIAGNOSTICS_TOPIC)])
+                          interface.ODOM_TOPIC, interface.DIAGNOSTICS_TOPIC)],
+                      states={SIM_STATUS: 'tracking'})
         answer = watcher.call_set_bool(enable_service(gait), True, 10.0)
         gait_started = time.monotonic()
         print(f'demo: all nodes up, recording; {answer}', flush=True)

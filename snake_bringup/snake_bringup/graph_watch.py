@@ -126,14 +126,17 @@ class Watcher:
 
 
 def wait_until_up(watcher: Watcher, children: list[Child], statuses, recorder: Child | None,
-                  topics, timeout_s: float = STARTUP_TIMEOUT_S) -> None:
-    """Wait for each status on /diagnostics and, if recording, for the recorder's topics."""
+                  topics, timeout_s: float = STARTUP_TIMEOUT_S, states=None) -> None:
+    """Wait for each status on /diagnostics, for ``states`` ({status: its ``state``
+    value}) and, if recording, for the recorder's topics."""
     deadline = time.monotonic() + timeout_s
     while True:
         if STOP.signal_name:
             raise StartError(f'{STOP.signal_name} while starting')
         check_alive(children)
         missing = [s for s in statuses if s not in watcher.view.latest]
+        missing += [f'{s} in state {state}' for s, state in (states or {}).items()
+                    if watcher.view.latest.get(s, {}).get('state') != state]
         if recorder is not None:
             log = recorder.log_text()
             missing += [f'recorder on {t}' for t in topics if f'record: recording {t} ' not in log]
