@@ -31,30 +31,21 @@ build: $(REQ_STAMP)
 demo: setup
 	$(IN_ENV) ros2_ws/install/snake_bringup/lib/snake_bringup/start demo $(DEMO_ARGS)
 
-# Everything: linters, package tests, whole-stack tests and the vcan set in a VM
-# when this machine can run one (it says so clearly when it skips; under CI=true
+# Everything: linters, package tests, whole-stack tests, then the vcan set in a
+# VM when this machine can run one (it says so clearly when it skips; under CI=true
 # a vcan set that cannot run, a skipped test or pytest's exit 5, nothing collected,
 # is a failure; outside CI a PYTEST_ARGS that selects nothing in one pass is not).
-# First the tests that keep no time with other processes run on both cores
-# (pytest-xdist) while the VM runs its set in a session of its own (the guest's
-# bounds follow what it measures of its own speed; its output comes after, and
-# it is stopped if make is); then the real_time ones (nodes, wall-clock rigs) run
-# one at a time on the otherwise idle machine.
+# The tests that keep no time with other processes run on both cores
+# (pytest-xdist); the real_time ones (nodes, wall-clock rigs) and the VM's set
+# then run one at a time on the otherwise idle machine.
 test: setup
 	@passed() { [ "$$1" -eq 0 ] || { [ "$$1" -eq 5 ] && [ "$${CI:-}" != true ]; }; }; \
-	vcan_log=$$(mktemp); \
-	VCAN_OPTIONAL=$$([ "$${CI:-}" = true ] && echo 0 || echo 1) VCAN_SET=$(VCAN_SET) \
-		setsid -w $(IN_ENV) tests/vcan/run_vcan_tests.sh > "$$vcan_log" 2>&1 & \
-	vcan=$$!; \
-	trap 'kill -TERM -- -$$vcan 2>/dev/null; rm -f "$$vcan_log"' EXIT; \
-	trap 'exit 130' INT TERM; \
 	$(IN_ENV) python -m pytest -m "not real_time" -n 2 --dist worksteal $(PYTEST_ARGS); logic=$$?; \
-	wait $$vcan; vcan_status=$$?; \
-	echo "== vcan set (ran beside the logic tests): exit $$vcan_status =="; \
-	cat "$$vcan_log"; \
 	$(IN_ENV) python -m pytest -m real_time $(PYTEST_ARGS); real_time=$$?; \
-	echo "make test: logic tests exit $$logic, vcan set exit $$vcan_status, real-time tests exit $$real_time"; \
-	passed $$logic && passed $$vcan_status && passed $$real_time
+	VCAN_OPTIONAL=$$([ "$${CI:-}" = true ] && echo 0 || echo 1) VCAN_SET=$(VCAN_SET) \
+		$(IN_ENV) tests/vcan/run_vcan_tests.sh; vcan_status=$$?; \
+	echo "make test: logic tests exit $$logic, real-time tests exit $$real_time, vcan set exit $$vcan_status"; \
+	passed $$logic && passed $$real_time && passed $$vcan_status
 
 test-fast: setup
 	$(IN_ENV) python -m pytest -m "not slow" $(PYTEST_ARGS)
